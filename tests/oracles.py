@@ -1,0 +1,129 @@
+"""Independent ground truths for the sequence designer, written from the rules, not the solver.
+
+* :func:`rule5_pairs`: brute force over all (h!)^2 orderings, checking Rule 5 literally on the
+  subwords w_A^C found by scanning the sequence.
+* :func:`playable_by_search`: for concrete thresholds, a breadth-first search over every
+  configuration the hysteron system can reach (pressure band x actuator states), asking whether
+  some preparation followed by a performance plays exactly ``w``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import deque
+
+
+def subwords(w, a, b):
+    """Contents (as sets) of every w_a^b: from an a to a later b with no a or b in between."""
+    out = []
+    for i, x in enumerate(w):
+        if x != a:
+            continue
+        for j in range(i + 1, len(w)):
+            if w[j] == b:
+                out.append(set(w[i + 1 : j]))
+                break
+            if w[j] == a:
+                break
+    return out
+
+
+def rule5_holds(w, s_max, s_min) -> bool:
+    rank_min = {x: r for r, x in enumerate(s_min)}
+    h = len(s_max)
+    for i in range(h):
+        for j in range(i + 1, h):
+            for k in range(j, h):
+                a, b, c = s_max[i], s_max[j], s_max[k]
+                if rank_min[a] < rank_min[b]:
+                    if b != c and any(b not in sw for sw in subwords(w, a, c)):
+                        return False
+                else:
+                    if any(a not in sw for sw in subwords(w, c, b)):
+                        return False
+    return True
+
+
+def rule5_pairs(w) -> set[tuple[tuple, tuple]]:
+    """All (s_max, s_min) pairs satisfying Rule 5 for sequence ``w``."""
+    alphabet = sorted(set(w), key=w.index)
+    out = set()
+    for s_max in itertools.permutations(alphabet):
+        for s_min in itertools.permutations(alphabet):
+            if rule5_holds(w, s_max, s_min):
+                out.add((s_max, s_min))
+    return out
+
+
+def playable_by_search(w, p_max: dict, p_min: dict) -> bool:
+    """Can some signal, after a free preparation, play exactly ``w``? (distinct thresholds)
+
+    A configuration is (pressure band, extended set, notes of w played so far or -1 while still
+    preparing). Moving the pressure across one threshold is one edge; Rule 1 decides the snap.
+    """
+    names = list(p_max)
+    marks = sorted([(p_max[x], "max", x) for x in names] + [(p_min[x], "min", x) for x in names])
+    values = [m[0] for m in marks]
+    assert len(set(values)) == len(values), "thresholds must be distinct"
+    n = len(w)
+    start = (0, frozenset(), -1)
+    seen = {start}
+    todo = deque([start])
+    while todo:
+        band, ext, pos = todo.popleft()
+        if pos == n:
+            return True
+        nexts = []
+        if pos == -1:
+            nexts.append((band, ext, 0))  # the performance starts here
+        if band < len(marks):  # rise across marks[band]
+            _, kind, x = marks[band]
+            if kind == "max" and x not in ext:
+                if pos == -1:
+                    nexts.append((band + 1, ext | {x}, -1))
+                elif w[pos] == x:
+                    nexts.append((band + 1, ext | {x}, pos + 1))
+            else:
+                nexts.append((band + 1, ext, pos))
+        if band > 0:  # fall across marks[band - 1]
+            _, kind, x = marks[band - 1]
+            nexts.append((band - 1, ext - {x} if kind == "min" else ext, pos))
+        for s in nexts:
+            if s not in seen:
+                seen.add(s)
+                todo.append(s)
+    return False
+
+
+def orderings_of(p_max: dict, p_min: dict):
+    return (
+        tuple(sorted(p_max, key=p_max.get)),
+        tuple(sorted(p_min, key=p_min.get)),
+    )
+
+
+def interleavings(s_max, s_min):
+    """Every way the 2h thresholds can interleave given the two orderings (small h only).
+
+    Yields (p_max, p_min) dicts with integer values.
+    """
+    h = len(s_max)
+    rmax = {x: r for r, x in enumerate(s_max)}
+    # merge the two chains; p_min of x must come before p_max of x
+    def rec(i, j, placed_max, out):
+        if i == h and j == h:
+            yield dict(out)
+            return
+        if j < h:  # place next p_min
+            yield from rec(i, j + 1, placed_max, out + [(("min", s_min[j]), i + j)])
+        if i < h:
+            x = s_max[i]
+            placed_mins = {e[0][1] for e in out if e[0][0] == "min"}
+            if x in placed_mins:
+                yield from rec(i + 1, j, placed_max | {x}, out + [(("max", x), i + j)])
+
+    for d in rec(0, 0, frozenset(), []):
+        pmax = {x: float(v) for (k, x), v in d.items() if k == "max"}
+        pmin = {x: float(v) for (k, x), v in d.items() if k == "min"}
+        assert set(pmax) == set(rmax)
+        yield pmax, pmin
