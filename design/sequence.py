@@ -11,7 +11,10 @@ whatever the sequence length.
 
 from __future__ import annotations
 
+import sys
+
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Hashable, Iterator, Sequence
 
 
@@ -87,14 +90,14 @@ def build_tables(codes: Sequence[int], h: int) -> Tables:
 
 @dataclass(frozen=True)
 class Constraints:
-    """Per-pair masks driving Rules 7 and 8 of Algorithm 1.
+    """Per-pair masks driving Rules 7 and 8 of Algorithm 1, indexed ``[B][A]``.
 
     For ``A`` already in the partial s_max and ``B`` appended next, with ``free`` the mask of
     symbols not yet in s_max (B included):
 
-    * Rule 7: ``forbid[A][B] & free`` nonzero -> B cannot come next (a w_A^B holds a higher C).
-    * Rule 8 (I): ``above[A][B] & free`` nonzero -> A above B in s_min.
-    * Rule 8 (II): ``below[A][B] & free`` nonzero -> A below B in s_min.
+    * Rule 7: ``forbid[B][A] & free`` nonzero -> B cannot come next (a w_A^B holds a higher C).
+    * Rule 8 (I): ``above[B][A] & free`` nonzero -> A above B in s_min.
+    * Rule 8 (II): ``below[B][A] & free`` nonzero -> A below B in s_min.
     """
 
     h: int
@@ -105,26 +108,29 @@ class Constraints:
 
 def build_constraints(t: Tables) -> Constraints:
     h = t.h
-    forbid = [[0] * h for _ in range(h)]
+    full = (1 << h) - 1
+    forbid = [[t.some[a][b] for a in range(h)] for b in range(h)]
     above = [[0] * h for _ in range(h)]
     below = [[0] * h for _ in range(h)]
-    for a in range(h):
-        for b in range(h):
-            if a == b:
+    for x in range(h):
+        for y in range(h):
+            if not t.exists[x][y]:
                 continue
-            forbid[a][b] = t.some[a][b] & ~(1 << b)
-            m1 = 0
-            m2 = 0
-            bit_a, bit_b = 1 << a, 1 << b
-            for c in range(h):
-                # (I) A<B<C in s_max and A<B in s_min needs B inside every w_A^C
-                if c != b and c != a and t.exists[a][c] and not (t.every[a][c] & bit_b):
-                    m1 |= 1 << c
-                # (II) A<B<=C in s_max and A>B in s_min needs A inside every w_C^B
-                if c != a and t.exists[c][b] and not (t.every[c][b] & bit_a):
-                    m2 |= 1 << c
-            above[a][b] = m1
-            below[a][b] = m2
+            lacks = full & ~t.every[x][y] & ~(1 << x) & ~(1 << y)
+            bit_y = 1 << y
+            bit_x = 1 << x
+            m = lacks
+            while m:
+                low = m & -m
+                m ^= low
+                z = low.bit_length() - 1
+                if x != y:
+                    # (I) with A=x, C=y, B=z: A<B<C in s_max and A<B in s_min needs B in
+                    # every w_A^C, so a w_A^C lacking B forces A above B
+                    above[z][x] |= bit_y
+                # (II) with C=x, B=y, A=z: A<B<=C in s_max and A>B in s_min needs A in every
+                # w_C^B, so a w_C^B lacking A forces A below B
+                below[y][z] |= bit_x
     return Constraints(h, forbid, above, below)
 
 
@@ -149,63 +155,33 @@ class SolveResult:
         return self.solution_count > 0
 
 
-def _add_edge(lo: int, hi: int, up: list[int], down: list[int]) -> bool:
-    """Record ``lo < hi`` in s_min in transitively closed form; False on a cycle.
-
-    ``up[x]`` is the mask of symbols that must lie above x, ``down[x]`` those below.
-    """
-    if (up[hi] >> lo) & 1 or lo == hi:
-        return False
-    if (up[lo] >> hi) & 1:
-        return True
-    lows = down[lo] | (1 << lo)
-    highs = up[hi] | (1 << hi)
-    m = lows
-    while m:
-        x = (m & -m).bit_length() - 1
-        m &= m - 1
-        up[x] |= highs
-    m = highs
-    while m:
-        x = (m & -m).bit_length() - 1
-        m &= m - 1
-        down[x] |= lows
-    return True
-
-
 def count_linear_extensions(down: Sequence[int], h: int) -> int:
     """Number of total orders of ``h`` symbols compatible with ``down`` (mask of predecessors).
 
-    Dynamic programme over the down-sets of the poset (exact, Python integers).
+    Forward dynamic programme over the down-sets (ideals) of the poset, layer by layer: exact
+    with Python integers, and as cheap as the poset is constrained. Results are memoised on the
+    poset, which recurs across the leaves of one search and across sequences.
     """
-    full = (1 << h) - 1
-    memo: dict[int, int] = {0: 1}
-    # iterative DFS over remaining-sets to avoid recursion limits
-    stack = [full]
-    while stack:
-        rem = stack[-1]
-        if rem in memo:
-            stack.pop()
-            continue
-        total = 0
-        pending = False
-        m = rem
-        while m:
-            x = (m & -m).bit_length() - 1
-            m &= m - 1
-            if down[x] & rem & ~(1 << x):
-                continue
-            sub = rem & ~(1 << x)
-            v = memo.get(sub)
-            if v is None:
-                stack.append(sub)
-                pending = True
-            elif not pending:
-                total += v
-        if not pending:
-            memo[rem] = total
-            stack.pop()
-    return memo[full]
+    return _count_le(tuple(down), h)
+
+
+@lru_cache(maxsize=1 << 16)
+def _count_le(down: tuple[int, ...], h: int) -> int:
+    layer = {0: 1}
+    for _ in range(h):
+        nxt: dict[int, int] = {}
+        for placed, ways in layer.items():
+            m = ~placed & ((1 << h) - 1)
+            while m:
+                low = m & -m
+                m ^= low
+                x = low.bit_length() - 1
+                if down[x] & ~placed:
+                    continue
+                key = placed | low
+                nxt[key] = nxt.get(key, 0) + ways
+        layer = nxt
+    return layer.get((1 << h) - 1, 0)
 
 
 def linear_extensions(down: Sequence[int], h: int) -> Iterator[list[int]]:
@@ -230,6 +206,13 @@ def linear_extensions(down: Sequence[int], h: int) -> Iterator[list[int]]:
     yield from rec(full)
 
 
+MAX_SYMBOLS = 500  # the search recurses once per actuator
+
+
+class _Stop(Exception):
+    pass
+
+
 def search(
     codes: Sequence[int],
     h: int,
@@ -245,72 +228,90 @@ def search(
     s_max visited (the root included, as GETORDERING calls in the paper) and ``listed`` holds up
     to ``max_solutions`` pairs of integer orderings. With ``count=False`` the count is the number
     of complete s_max reached (each has at least one s_min); ``stop_at_first`` ends at the first.
+
+    Appending B to the partial s_max forces some placed A below B in s_min (set L) and others
+    above it (set H). B has no s_min relation yet, so with L and H closed downward and upward
+    the only possible cycle is an element in both, and the closure update is one pass.
     """
+    if h > MAX_SYMBOLS:
+        raise DesignError(f"{h} distinct symbols: at most {MAX_SYMBOLS} are supported")
     k = constraints or build_constraints(build_tables(codes, h))
     forbid, above, below = k.forbid, k.above, k.below
     full = (1 << h) - 1
-    total = 0
     listed: list[tuple[list[int], list[int]]] = []
     order: list[int] = []
-    # explicit stack of (placed_mask, up, down, next candidate index)
-    stack: list[tuple[int, list[int], list[int], int]] = [(0, [0] * h, [0] * h, 0)]
-    explored = 1
-    while stack:
-        placed, up, down, start = stack[-1]
+    tally = [1, 0]  # explored (root included), solutions
+
+    # up[x] / down[x]: masks of the symbols that must lie above / below x in s_min
+    def visit(placed: int, up: list[int], down: list[int]) -> None:
         if placed == full:
-            stack.pop()
-            if count:
-                n_min = count_linear_extensions(down, h)
-            else:
-                n_min = 1
-            total += n_min
+            tally[1] += _count_le(tuple(down), h) if count else 1
             if len(listed) < max_solutions:
                 for s_min in linear_extensions(down, h):
                     listed.append((list(order), s_min))
                     if len(listed) >= max_solutions:
                         break
             if stop_at_first:
-                return explored, total, listed
-            order.pop()
-            continue
+                raise _Stop
+            return
         free = full & ~placed
-        advanced = False
-        for b in range(start, h):
-            if (placed >> b) & 1:
+        for b in range(h):
+            bit = 1 << b
+            if placed & bit:
                 continue
-            ok = True
-            m = placed
-            while m:
-                a = (m & -m).bit_length() - 1
-                m &= m - 1
-                if forbid[a][b] & free:
-                    ok = False
-                    break
-            if not ok:
-                continue
-            nup = list(up)
-            ndown = list(down)
-            m = placed
-            while m and ok:
-                a = (m & -m).bit_length() - 1
-                m &= m - 1
-                if above[a][b] & free:
-                    ok = _add_edge(b, a, nup, ndown)
-                if ok and below[a][b] & free:
-                    ok = _add_edge(a, b, nup, ndown)
-            if not ok:
-                continue
-            stack[-1] = (placed, up, down, b + 1)
-            stack.append((placed | (1 << b), nup, ndown, 0))
-            order.append(b)
-            explored += 1
-            advanced = True
-            break
-        if not advanced:
-            stack.pop()
-            if placed:
+            fb, ab, bb = forbid[b], above[b], below[b]
+            lo = hi = 0
+            for a in order:
+                if fb[a] & free:
+                    break  # Rule 7
+                if ab[a] & free:
+                    hi |= 1 << a
+                if bb[a] & free:
+                    lo |= 1 << a
+            else:
+                lc = lo
+                m = lo
+                while m:
+                    low = m & -m
+                    m ^= low
+                    lc |= down[low.bit_length() - 1]
+                hc = hi
+                m = hi
+                while m:
+                    low = m & -m
+                    m ^= low
+                    hc |= up[low.bit_length() - 1]
+                if lc & hc:
+                    continue  # Rule 8 conflict: an actuator both below and above B in s_min
+                nup, ndown = up, down
+                if lc or hc:
+                    nup = up[:]
+                    ndown = down[:]
+                    m = lc
+                    while m:
+                        low = m & -m
+                        m ^= low
+                        nup[low.bit_length() - 1] |= hc | bit
+                    m = hc
+                    while m:
+                        low = m & -m
+                        m ^= low
+                        ndown[low.bit_length() - 1] |= lc | bit
+                    nup[b] = hc
+                    ndown[b] = lc
+                tally[0] += 1
+                order.append(b)
+                visit(placed | bit, nup, ndown)
                 order.pop()
-    return explored, total, listed
+
+    limit = sys.getrecursionlimit()
+    if limit < h + 100:
+        sys.setrecursionlimit(h + 100)
+    try:
+        visit(0, [0] * h, [0] * h)
+    except _Stop:
+        pass
+    return tally[0], tally[1], listed
 
 
 def solve(w: Sequence[Hashable], *, max_solutions: int = 100) -> SolveResult:
@@ -330,3 +331,161 @@ def is_playable(codes: Sequence[int], h: int) -> bool:
     """True when some ordering plays ``codes`` (stops at the first one)."""
     _, total, _ = search(codes, h, max_solutions=0, count=False, stop_at_first=True)
     return total > 0
+
+
+# --- infeasible sequences: a small witness and the rule it breaks -------------------------------
+
+
+def _window_playable(codes: Sequence[int]) -> bool:
+    alphabet, sub = encode(list(codes))
+    return is_playable(sub, len(alphabet))
+
+
+def shortest_unplayable(codes: Sequence[int]) -> tuple[int, int] | None:
+    """(start, stop) of a shortest unplayable window ``codes[start:stop]``, or None.
+
+    Playability is inherited by sub-windows, so the shortest unplayable prefix (binary search)
+    ends the first witness; its shortest unplayable suffix (binary search) is inclusion-minimal.
+    Shorter windows elsewhere are then looked for length by length.
+    """
+    n = len(codes)
+    if _window_playable(codes):
+        return None
+    lo, hi = 1, n  # smallest stop with codes[:stop] unplayable
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if _window_playable(codes[:mid]):
+            lo = mid + 1
+        else:
+            hi = mid
+    stop = lo
+    lo, hi = 0, stop - 1  # largest start with codes[start:stop] unplayable
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if _window_playable(codes[mid:stop]):
+            hi = mid - 1
+        else:
+            lo = mid
+    best = (lo, stop)
+    length = stop - lo - 1
+    while length >= 3:
+        hit = next(
+            (s for s in range(0, n - length + 1) if not _window_playable(codes[s : s + length])),
+            None,
+        )
+        if hit is None:
+            break
+        best = (hit, hit + length)
+        length -= 1
+    return best
+
+
+def _words(seq: Sequence) -> str:
+    return " ".join(map(str, seq))
+
+
+def explain_unplayable(w: Sequence[Hashable]) -> str | None:
+    """Human-readable reason why no ordering plays ``w``, or None when it is playable."""
+    alphabet, codes = encode(w)
+    span = shortest_unplayable(codes)
+    if span is None:
+        return None
+    start, stop = span
+    part = list(w)[start:stop]
+    sub_alpha, sub = encode(part)
+    h = len(sub_alpha)
+    t = build_tables(sub, h)
+    k = build_constraints(t)
+    lines = [
+        f"no ordering of the snapping thresholds can play this sequence.",
+        f"Shortest unplayable passage: notes {start + 1}-{stop} of {len(codes)}: {_words(part)}",
+    ]
+    import itertools
+
+    rule6 = 0
+    cycles = 0
+    example = None
+    for perm in itertools.permutations(range(h)):
+        reason = _why_fails(perm, t, k, sub_alpha)
+        if reason[0] == "rule6":
+            rule6 += 1
+        else:
+            cycles += 1
+        if example is None or (reason[0] == "cycle" and example[1][0] == "rule6"):
+            example = (perm, reason)
+        if rule6 + cycles >= 40320:
+            break
+    lines.append(
+        f"Each of the {rule6 + cycles} possible p_max orders fails: {rule6} because a note "
+        f"would sound uninvited on the way up (Rule 6: between A and a higher B the melody may "
+        f"not hold a note higher than B), {cycles} because the p_min order would have to "
+        f"contradict itself (Rules 2-4)."
+    )
+    perm, reason = example
+    lines.append(f"Example, p_max order {_words(sub_alpha[x] for x in perm)}: {reason[1]}")
+    return "\n".join(lines)
+
+
+def _why_fails(perm, t: Tables, k: Constraints, names) -> tuple[str, str]:
+    h = len(perm)
+    pos = {x: i for i, x in enumerate(perm)}
+    # Rule 6: A < B < C in s_max and some w_A^B contains C
+    for a in range(h):
+        for b in range(h):
+            if a == b or pos[a] >= pos[b]:
+                continue
+            higher = [c for c in range(h) if pos[c] > pos[b] and (t.some[a][b] >> c) & 1]
+            if higher:
+                c = higher[0]
+                return "rule6", (
+                    f"going from {names[a]} up to {names[b]} passes p_max of {names[c]}, "
+                    f"which sounds, but the melody has {names[a]} ... {names[b]} without it."
+                )
+    # s_min requirements with reasons
+    edges: dict[tuple[int, int], str] = {}
+    for i in range(h):
+        for j in range(i + 1, h):
+            a, b = perm[i], perm[j]
+            free = 0
+            for x in perm[j:]:
+                free |= 1 << x
+            if k.above[b][a] & free:
+                c = (k.above[b][a] & free & -(k.above[b][a] & free)).bit_length() - 1
+                edges[(b, a)] = (
+                    f"p_min {names[a]} > p_min {names[b]} (else every {names[a]}...{names[c]} "
+                    f"passage would have to contain {names[b]}, Rule 2)"
+                )
+            if k.below[b][a] & free:
+                c = (k.below[b][a] & free & -(k.below[b][a] & free)).bit_length() - 1
+                edges[(a, b)] = (
+                    f"p_min {names[a]} < p_min {names[b]} (else every {names[c]}...{names[b]} "
+                    f"passage would have to contain {names[a]}, Rule {4 if c == b else 3})"
+                )
+    # find a cycle in the "lo < hi" graph
+    succ: dict[int, list[int]] = {x: [] for x in range(h)}
+    for lo, hi in edges:
+        succ[lo].append(hi)
+    state = [0] * h
+    path: list[int] = []
+
+    def dfs(x: int) -> list[int] | None:
+        state[x] = 1
+        path.append(x)
+        for y in succ[x]:
+            if state[y] == 1:
+                return path[path.index(y) :] + [y]
+            if state[y] == 0:
+                found = dfs(y)
+                if found:
+                    return found
+        state[x] = 2
+        path.pop()
+        return None
+
+    for x in range(h):
+        if state[x] == 0:
+            cyc = dfs(x)
+            if cyc:
+                why = "; ".join(edges[(cyc[i], cyc[i + 1])] for i in range(len(cyc) - 1))
+                return "cycle", f"it needs {why}, which cannot all hold."
+    return "cycle", "the p_min requirements contradict each other."

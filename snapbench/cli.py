@@ -1,5 +1,163 @@
+"""The ``snapbench`` command line.
+
+Exit status: 0 success, 1 "no solution exists", 2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
 import click
 
-@click.group()
-def main():
-    """snapbench"""
+from . import __version__
+
+EXIT_NO_SOLUTION = 1
+EXIT_BAD_INPUT = 2
+
+
+class BadInput(click.ClickException):
+    """Bad input: one clear line on stderr and exit status 2."""
+
+    exit_code = EXIT_BAD_INPUT
+
+    def show(self, file=None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+def _guard(fn, *args, **kwargs):
+    """Call ``fn`` turning the library's input errors into a BadInput."""
+    from snapbench.design.sequence import DesignError
+
+    try:
+        return fn(*args, **kwargs)
+    except DesignError as e:
+        raise BadInput(str(e)) from None
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="snapbench")
+def main() -> None:
+    """snapbench: design, characterise and play soft inflatable conical-shell actuators.
+
+    Run any command with --help for its options.
+    """
+
+
+@main.group()
+def design() -> None:
+    """Design tools: sequence orderings and signals (S7), statistics (S7.5)."""
+
+
+def _load_sequence(melody: str | None, notes: str | None, midi: str | None) -> list[str]:
+    from snapbench.design import melodies
+
+    given = [x is not None for x in (melody, notes, midi)]
+    if sum(given) != 1:
+        raise BadInput("give exactly one of --melody NAME, --notes TEXT or --midi FILE")
+    if melody is not None:
+        return _guard(melodies.builtin, melody)
+    if notes is not None:
+        return _guard(melodies.parse_notes, notes)
+    return _guard(melodies.read_midi, midi)
+
+
+@design.command("sequence")
+@click.option("--melody", help="Built-in melody name (ode-to-joy).")
+@click.option("--notes", help='Symbols separated by spaces, e.g. "B4 B4 C5 D5".')
+@click.option("--midi", type=click.Path(dir_okay=False), help="Monophonic MIDI file.")
+@click.option("--max-solutions", default=100, show_default=True, type=click.IntRange(min=0),
+              help="How many solutions to list (the count is always exact).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def design_sequence(melody, notes, midi, max_solutions, as_json):
+    """Every threshold ordering (s_max, s_min) that plays a sequence, with its pressure signal.
+
+    A signal step ["up", X] raises the pressure to just above p_max of X; ["down", X] lowers it
+    to just below p_min of X. The preparation starts with every actuator retracted.
+    Exit status 1 when no ordering exists (the reason goes to stderr).
+    """
+    from snapbench.design import melodies, sequence, signal
+
+    w = _load_sequence(melody, notes, midi)
+    t0 = time.perf_counter()
+    result = _guard(sequence.solve, w, max_solutions=max_solutions)
+    seconds = time.perf_counter() - t0
+    sols = []
+    for s in result.solutions:
+        sig = signal.make_signal(w, s.s_max, s.s_min)
+        sols.append({"s_max": s.s_max, "s_min": s.s_min, "signal": sig.as_json()})
+    alphabet = melodies.sort_alphabet(result.alphabet)
+    if as_json:
+        click.echo(json.dumps({
+            "sequence": w,
+            "alphabet": alphabet,
+            "explored": result.explored,
+            "solution_count": result.solution_count,
+            "solutions": sols,
+        }))
+    else:
+        click.echo(f"sequence: {len(w)} notes over {len(alphabet)} symbols: {' '.join(alphabet)}")
+        click.echo(f"explored {result.explored} partial orderings in {seconds * 1e3:.1f} ms; "
+                   f"{result.solution_count} solution(s)")
+        for i, s in enumerate(sols, 1):
+            sig = s["signal"]
+            click.echo(f"\nsolution {i}")
+            click.echo(f"  s_max (ascending p_max): {' < '.join(s['s_max'])}")
+            click.echo(f"  s_min (ascending p_min): {' < '.join(s['s_min'])}")
+            prep = " ".join(f"{k}:{x}" for k, x in sig["preparation"]) or "(none)"
+            click.echo(f"  preparation: {prep}   sounds: {' '.join(sig['preparation_notes']) or '-'}")
+            perf = " ".join(f"{k}:{x}" for k, x in sig["performance"])
+            click.echo(f"  performance ({len(sig['performance'])} steps): {perf}")
+        if result.solution_count > len(sols):
+            click.echo(f"\n({result.solution_count - len(sols)} more not listed; "
+                       f"raise --max-solutions to list them)")
+    if not result.feasible:
+        click.echo("no solution: " + (sequence.explain_unplayable(w) or ""), err=True)
+        sys.exit(EXIT_NO_SOLUTION)
+
+
+@design.command("stats")
+@click.option("--n", "n", required=True, type=click.IntRange(min=1), help="Sequence length.")
+@click.option("--h", "h", required=True, type=click.IntRange(min=1),
+              help="Number of distinct symbols (actuators).")
+@click.option("--exhaustive", is_flag=True, help="Evaluate all S(n,h) sequences.")
+@click.option("--samples", type=click.IntRange(min=1),
+              help="Monte Carlo: this many distinct uniformly drawn sequences (default 10^4).")
+@click.option("--seed", type=int, default=None, help="Seed for Monte Carlo sampling.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def design_stats(n, h, exhaustive, samples, seed, as_json):
+    """S7.5 statistics of one (n, h) cell: alpha, mu, eta (Fig. S24).
+
+    Without --exhaustive or --samples the cell is exhaustive when S(n,h) <= 10^4 and 10^4
+    Monte Carlo samples otherwise, as in the paper.
+    """
+    from snapbench.design import stats
+
+    if exhaustive and samples:
+        raise BadInput("give --exhaustive or --samples, not both")
+    if h > n:
+        raise BadInput(f"--h {h} is larger than --n {n}: a sequence of n notes has at most n symbols")
+    kwargs = {"seed": seed}
+    if exhaustive:
+        kwargs["exhaustive"] = True
+    elif samples:
+        kwargs["exhaustive"] = False
+        kwargs["samples"] = samples
+    cell = _guard(stats.cell_stats, n, h, **kwargs)
+    d = cell.as_json()
+    if as_json:
+        out = {k: d[k] for k in ("n", "h", "population", "sequences", "feasible", "alpha", "mu",
+                                 "eta", "exhaustive", "seconds")}
+        click.echo(json.dumps(out))
+    else:
+        click.echo(f"(n, h) = ({n}, {h}): S(n,h) = {cell.population}; "
+                   f"{'exhaustive' if cell.exhaustive else 'Monte Carlo'} over {cell.sequences}")
+        click.echo(f"  alpha = {cell.alpha:.6f}  ({cell.feasible} playable)")
+        click.echo(f"  mu    = {cell.mu if cell.mu is None else f'{cell.mu:.4g}'}")
+        click.echo(f"  eta   = {cell.eta:.4g}")
+        click.echo(f"  {cell.seconds:.2f} s")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,135 @@
+"""Melodies as sequences of symbols: built-ins, note text and monophonic MIDI files."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from .sequence import DesignError
+
+_NOTE = re.compile(r"^([A-Ga-g])([#b]?)(-?\d+)$")
+_PITCH = {"C": 0, "D": 2, "E": 4, "F": 5, "G": 7, "A": 9, "B": 11}
+_NAMES = ["C", "C#", "D", "D#", "E", "F", "F#", "G", "G#", "A", "A#", "B"]
+
+# Ode to Joy (Beethoven, Symphony No. 9, finale), the 62-note theme of S8 in G major.
+# Unmarked letters are the octave the paper's keyboard uses: G4 A4 B4 C5 D5; D4 is explicit.
+_ODE_PHRASES = [
+    "B B C D D C B A G G A B B A A",
+    "B B C D D C B A G G A B A G G",
+    "A A B G A B C B G A B C B A G A D4",
+    "B B C D D C B A G G A B A G G",
+]
+_ODE_OCTAVE = {"G": "G4", "A": "A4", "B": "B4", "C": "C5", "D": "D5"}
+
+BUILTIN = {
+    "ode-to-joy": [
+        _ODE_OCTAVE.get(x, x) for phrase in _ODE_PHRASES for x in phrase.split()
+    ],
+}
+
+
+def midi_number(name: str) -> int | None:
+    """MIDI number of a note name such as ``C#5`` or ``Bb3`` (C4 = 60), else None."""
+    m = _NOTE.match(name)
+    if not m:
+        return None
+    letter, acc, octave = m.groups()
+    n = _PITCH[letter.upper()] + {"": 0, "#": 1, "b": -1}[acc] + 12 * (int(octave) + 1)
+    return n
+
+
+def note_name(number: int) -> str:
+    return f"{_NAMES[number % 12]}{number // 12 - 1}"
+
+
+def builtin(name: str) -> list[str]:
+    try:
+        return list(BUILTIN[name])
+    except KeyError:
+        known = ", ".join(sorted(BUILTIN))
+        raise DesignError(f"unknown melody {name!r}; built-in melodies: {known}") from None
+
+
+def parse_notes(text: str) -> list[str]:
+    """Whitespace- or comma-separated symbols; any token is a symbol (note names or not)."""
+    tokens = [t for t in re.split(r"[\s,]+", text.strip()) if t]
+    if not tokens:
+        raise DesignError("no notes given: pass symbols separated by spaces, e.g. \"B4 B4 C5\"")
+    return tokens
+
+
+def sort_alphabet(alphabet: list) -> list:
+    """Pitch order when every symbol is a note name, else the order given."""
+    nums = [midi_number(str(s)) for s in alphabet]
+    if all(n is not None for n in nums):
+        return [s for _, s in sorted(zip(nums, alphabet), key=lambda t: t[0])]
+    return list(alphabet)
+
+
+def read_midi(path: str | Path) -> list[str]:
+    """Note-on order of a monophonic MIDI file, as note names.
+
+    Raises DesignError for an unreadable file, a file without notes, or overlapping notes
+    (naming the bar, beat and time of the first overlap).
+    """
+    import mido
+
+    path = Path(path)
+    try:
+        mid = mido.MidiFile(path)
+    except FileNotFoundError:
+        raise DesignError(f"MIDI file not found: {path}") from None
+    except (OSError, EOFError, ValueError, KeyError, IndexError) as e:
+        raise DesignError(f"cannot read MIDI file {path}: {e}") from None
+    tpb = mid.ticks_per_beat or 480
+    tempo = 500_000  # us per beat, the MIDI default
+    numerator, denominator = 4, 4
+    bar_start_tick, bar_index, bar_len = 0, 1, 4 * tpb
+    ticks = 0
+    seconds = 0.0
+    sounding: dict[tuple[int, int], tuple[float, int]] = {}
+    notes: list[str] = []
+    for msg in mido.merge_tracks(mid.tracks):
+        if msg.time:
+            seconds += mido.tick2second(msg.time, tpb, tempo)
+            ticks += msg.time
+        while ticks >= bar_start_tick + bar_len:
+            bar_start_tick += bar_len
+            bar_index += 1
+        if msg.type == "set_tempo":
+            tempo = msg.tempo
+        elif msg.type == "time_signature":
+            numerator, denominator = msg.numerator, msg.denominator
+            bar_len = int(numerator * tpb * 4 / denominator)
+        elif msg.type == "note_on" and msg.velocity > 0:
+            if sounding:
+                (ch, other), _ = next(iter(sounding.items()))
+                beat = (ticks - bar_start_tick) / (tpb * 4 / denominator) + 1
+                raise DesignError(
+                    f"{path.name}: polyphonic at bar {bar_index}, beat {beat:.2f} "
+                    f"(t = {seconds:.3f} s): {note_name(msg.note)} starts while "
+                    f"{note_name(other)} still sounds; the designer needs one note at a time"
+                )
+            sounding[(msg.channel, msg.note)] = (seconds, ticks)
+            notes.append(note_name(msg.note))
+        elif msg.type == "note_off" or (msg.type == "note_on" and msg.velocity == 0):
+            sounding.pop((msg.channel, msg.note), None)
+    if not notes:
+        raise DesignError(f"{path.name}: the MIDI file contains no notes")
+    return notes
+
+
+def write_midi(path: str | Path, notes: list[str], *, beat_ticks: int = 480, gap: int = 0) -> None:
+    """Write ``notes`` as a monophonic MIDI file, one beat each (for tests and examples)."""
+    import mido
+
+    mid = mido.MidiFile(ticks_per_beat=beat_ticks)
+    track = mido.MidiTrack()
+    mid.tracks.append(track)
+    for name in notes:
+        n = midi_number(name)
+        if n is None:
+            raise DesignError(f"{name!r} is not a note name (e.g. C#5)")
+        track.append(mido.Message("note_on", note=n, velocity=64, time=gap))
+        track.append(mido.Message("note_off", note=n, velocity=0, time=beat_ticks - gap))
+    mid.save(path)
