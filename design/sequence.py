@@ -11,6 +11,7 @@ whatever the sequence length.
 
 from __future__ import annotations
 
+import math
 import sys
 
 from dataclasses import dataclass, field
@@ -167,21 +168,48 @@ def count_linear_extensions(down: Sequence[int], h: int) -> int:
 
 @lru_cache(maxsize=1 << 16)
 def _count_le(down: tuple[int, ...], h: int) -> int:
-    layer = {0: 1}
-    for _ in range(h):
-        nxt: dict[int, int] = {}
-        for placed, ways in layer.items():
-            m = ~placed & ((1 << h) - 1)
+    up = [0] * h
+    for x in range(h):
+        m = down[x]
+        while m:
+            low = m & -m
+            m ^= low
+            up[low.bit_length() - 1] |= 1 << x
+    memo: dict[int, int] = {0: 1}
+
+    def count(rem: int) -> int:
+        got = memo.get(rem)
+        if got is not None:
+            return got
+        # split into connected components of the comparability graph: independent parts
+        # interleave freely, so the count is a multinomial times the parts' counts
+        low = rem & -rem
+        comp = low
+        frontier = low
+        while frontier:
+            b = frontier & -frontier
+            frontier ^= b
+            x = b.bit_length() - 1
+            new = (up[x] | down[x]) & rem & ~comp
+            comp |= new
+            frontier |= new
+        if comp != rem:
+            rest = rem & ~comp
+            a, b = comp.bit_count(), rest.bit_count()
+            total = math.comb(a + b, a) * count(comp) * count(rest)
+        else:
+            total = 0
+            m = rem
             while m:
-                low = m & -m
-                m ^= low
-                x = low.bit_length() - 1
-                if down[x] & ~placed:
+                b = m & -m
+                m ^= b
+                if down[b.bit_length() - 1] & rem:
                     continue
-                key = placed | low
-                nxt[key] = nxt.get(key, 0) + ways
-        layer = nxt
-    return layer.get((1 << h) - 1, 0)
+                total += count(rem & ~b)
+        memo[rem] = total
+        return total
+
+    return count((1 << h) - 1)
 
 
 def linear_extensions(down: Sequence[int], h: int) -> Iterator[list[int]]:
@@ -405,7 +433,8 @@ def explain_unplayable(w: Sequence[Hashable]) -> str | None:
     rule6 = 0
     cycles = 0
     example = None
-    for perm in itertools.permutations(range(h)):
+    # classify every p_max order for small passages; beyond 7 symbols only the first 5040
+    for perm in itertools.islice(itertools.permutations(range(h)), 5040):
         reason = _why_fails(perm, t, k, sub_alpha)
         if reason[0] == "rule6":
             rule6 += 1
@@ -413,13 +442,12 @@ def explain_unplayable(w: Sequence[Hashable]) -> str | None:
             cycles += 1
         if example is None or (reason[0] == "cycle" and example[1][0] == "rule6"):
             example = (perm, reason)
-        if rule6 + cycles >= 40320:
-            break
     lines.append(
-        f"Each of the {rule6 + cycles} possible p_max orders fails: {rule6} because a note "
-        f"would sound uninvited on the way up (Rule 6: between A and a higher B the melody may "
-        f"not hold a note higher than B), {cycles} because the p_min order would have to "
-        f"contradict itself (Rules 2-4)."
+        f"{'Each' if h <= 7 else 'Among the first'} of the {rule6 + cycles} possible p_max "
+        f"orders fails: {rule6} because a note "
+        f"would sound uninvited on the way up (Rule 6: between a note and a later, higher one "
+        f"the melody may not hold a note higher than both), {cycles} because the p_min order "
+        f"would have to contradict itself (Rules 2-4)."
     )
     perm, reason = example
     lines.append(f"Example, p_max order {_words(sub_alpha[x] for x in perm)}: {reason[1]}")

@@ -94,7 +94,7 @@ class CellStats:
     feasible: int
     alpha: float
     mu: float | None
-    eta: float
+    eta: float | None
     exhaustive: bool
     seconds: float
 
@@ -104,9 +104,16 @@ class CellStats:
         return d
 
 
-def evaluate(codes: list[int], h: int) -> tuple[bool, int, int]:
-    """(playable, number of solutions, partial orderings explored) for one sequence."""
-    explored, count, _ = search(codes, h, max_solutions=0, count=True)
+def evaluate(codes: list[int], h: int, metrics: str = "all") -> tuple[bool, int, int]:
+    """(playable, number of solutions, partial orderings explored) for one sequence.
+
+    With ``metrics="alpha"`` the search stops at the first solution (count and explored are
+    then not the full ones).
+    """
+    if metrics == "alpha":
+        explored, count, _ = search(codes, h, max_solutions=0, count=False, stop_at_first=True)
+    else:
+        explored, count, _ = search(codes, h, max_solutions=0, count=True)
     return count > 0, count, explored
 
 
@@ -117,8 +124,15 @@ def cell_stats(
     exhaustive: bool | None = None,
     samples: int = EXHAUSTIVE_LIMIT,
     seed: int | None = None,
+    metrics: str = "all",
 ) -> CellStats:
-    """Metrics for one (n, h) cell; exhaustive by default when S(n, h) <= 10^4."""
+    """Metrics for one (n, h) cell; exhaustive by default when S(n, h) <= 10^4.
+
+    ``metrics="alpha"`` computes alpha only (mu and eta are then None), stopping each search
+    at its first solution.
+    """
+    if metrics not in ("all", "alpha"):
+        raise DesignError(f"metrics must be 'all' or 'alpha', got {metrics!r}")
     if n < 1 or h < 1 or h > n:
         raise DesignError(f"need 1 <= h <= n, got n={n}, h={h}")
     if samples < 1:
@@ -136,7 +150,7 @@ def cell_stats(
     explored_total = 0
     count = 0
     for i in indices:
-        ok, sols, explored = evaluate(generate_sequence(n, h, i), h)
+        ok, sols, explored = evaluate(generate_sequence(n, h, i), h, metrics)
         count += 1
         feasible += ok
         total_solutions += sols
@@ -150,8 +164,8 @@ def cell_stats(
         sequences=count,
         feasible=feasible,
         alpha=feasible / count,
-        mu=(total_solutions / feasible) if feasible else None,
-        eta=explored_total / count / denom,
+        mu=(total_solutions / feasible) if feasible and metrics == "all" else None,
+        eta=explored_total / count / denom if metrics == "all" else None,
         exhaustive=bool(exhaustive),
         seconds=seconds,
     )

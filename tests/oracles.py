@@ -28,7 +28,15 @@ def subwords(w, a, b):
     return out
 
 
-def rule5_holds(w, s_max, s_min) -> bool:
+def rule5_holds(w, s_max, s_min, subs=None) -> bool:
+    """Rule 5 verbatim; ``subs`` caches subwords(w, a, b) keyed by (a, b)."""
+    if subs is None:
+        subs = {}
+    def sw(a, b):
+        if (a, b) not in subs:
+            subs[(a, b)] = subwords(w, a, b)
+        return subs[(a, b)]
+
     rank_min = {x: r for r, x in enumerate(s_min)}
     h = len(s_max)
     for i in range(h):
@@ -36,10 +44,10 @@ def rule5_holds(w, s_max, s_min) -> bool:
             for k in range(j, h):
                 a, b, c = s_max[i], s_max[j], s_max[k]
                 if rank_min[a] < rank_min[b]:
-                    if b != c and any(b not in sw for sw in subwords(w, a, c)):
+                    if b != c and any(b not in x for x in sw(a, c)):
                         return False
                 else:
-                    if any(a not in sw for sw in subwords(w, c, b)):
+                    if any(a not in x for x in sw(c, b)):
                         return False
     return True
 
@@ -48,9 +56,10 @@ def rule5_pairs(w) -> set[tuple[tuple, tuple]]:
     """All (s_max, s_min) pairs satisfying Rule 5 for sequence ``w``."""
     alphabet = sorted(set(w), key=w.index)
     out = set()
+    subs: dict = {}
     for s_max in itertools.permutations(alphabet):
         for s_min in itertools.permutations(alphabet):
-            if rule5_holds(w, s_max, s_min):
+            if rule5_holds(w, s_max, s_min, subs):
                 out.add((s_max, s_min))
     return out
 

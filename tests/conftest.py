@@ -1,0 +1,10 @@
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+from hypothesis import settings  # noqa: E402
+
+# Deterministic property tests: the same examples on every machine and in CI.
+settings.register_profile("default", derandomize=True, print_blob=True)
+settings.load_profile("default")
