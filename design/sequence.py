@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+from time import perf_counter
 
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -241,6 +242,10 @@ class _Stop(Exception):
     pass
 
 
+class SearchLimit(RuntimeError):
+    """The search passed its deadline before finishing."""
+
+
 def search(
     codes: Sequence[int],
     h: int,
@@ -249,8 +254,12 @@ def search(
     count: bool = True,
     stop_at_first: bool = False,
     constraints: Constraints | None = None,
+    deadline: float | None = None,
 ) -> tuple[int, int, list[tuple[list[int], list[int]]]]:
     """Algorithm 1 with bitmask state and a transitively closed s_min relation.
+
+    ``deadline`` (a ``time.perf_counter()`` value) makes the search raise SearchLimit once
+    passed; it is checked every 4096 partial orderings.
 
     Returns ``(explored, solution_count, listed)`` where ``explored`` counts the partial
     s_max visited (the root included, as GETORDERING calls in the paper) and ``listed`` holds up
@@ -283,13 +292,15 @@ def search(
                 raise _Stop
             return
         free = full & ~placed
-        for b in range(h):
-            bit = 1 << b
-            if placed & bit:
-                continue
+        placed_list = tuple(order)
+        m0 = free
+        while m0:
+            bit = m0 & -m0
+            m0 ^= bit
+            b = bit.bit_length() - 1
             fb, ab, bb = forbid[b], above[b], below[b]
             lo = hi = 0
-            for a in order:
+            for a in placed_list:
                 if fb[a] & free:
                     break  # Rule 7
                 if ab[a] & free:
@@ -328,6 +339,8 @@ def search(
                     nup[b] = hc
                     ndown[b] = lc
                 tally[0] += 1
+                if deadline is not None and not tally[0] & 4095 and perf_counter() > deadline:
+                    raise SearchLimit(f"search passed its deadline after {tally[0]} orderings")
                 order.append(b)
                 visit(placed | bit, nup, ndown)
                 order.pop()

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 from typing import Iterator
 
-from .sequence import DesignError, search
+from .sequence import DesignError, SearchLimit, search
 
 EXHAUSTIVE_LIMIT = 10_000
 
@@ -87,6 +87,10 @@ def sample_indices(n: int, h: int, samples: int, seed: int | None) -> list[int]:
 
 @dataclass
 class CellStats:
+    """Metrics of one (n, h) cell. ``alpha`` uses every evaluated sequence; ``mu`` and ``eta``
+    use the first ``full_sequences`` of them in random order (all of them unless a time budget
+    cut the full evaluation short, which keeps them unbiased estimates)."""
+
     n: int
     h: int
     population: int
@@ -97,6 +101,7 @@ class CellStats:
     eta: float | None
     exhaustive: bool
     seconds: float
+    full_sequences: int
 
     def as_json(self) -> dict:
         d = asdict(self)
@@ -104,7 +109,9 @@ class CellStats:
         return d
 
 
-def evaluate(codes: list[int], h: int, metrics: str = "all") -> tuple[bool, int, int]:
+def evaluate(
+    codes: list[int], h: int, metrics: str = "all", deadline: float | None = None
+) -> tuple[bool, int, int]:
     """(playable, number of solutions, partial orderings explored) for one sequence.
 
     With ``metrics="alpha"`` the search stops at the first solution (count and explored are
@@ -113,7 +120,7 @@ def evaluate(codes: list[int], h: int, metrics: str = "all") -> tuple[bool, int,
     if metrics == "alpha":
         explored, count, _ = search(codes, h, max_solutions=0, count=False, stop_at_first=True)
     else:
-        explored, count, _ = search(codes, h, max_solutions=0, count=True)
+        explored, count, _ = search(codes, h, max_solutions=0, count=True, deadline=deadline)
     return count > 0, count, explored
 
 
@@ -125,11 +132,15 @@ def cell_stats(
     samples: int = EXHAUSTIVE_LIMIT,
     seed: int | None = None,
     metrics: str = "all",
+    budget_s: float | None = None,
 ) -> CellStats:
     """Metrics for one (n, h) cell; exhaustive by default when S(n, h) <= 10^4.
 
-    ``metrics="alpha"`` computes alpha only (mu and eta are then None), stopping each search
-    at its first solution.
+    ``metrics="alpha"`` computes alpha only (mu and eta are then None), stopping each search at
+    its first solution. ``budget_s`` bounds the time spent on the full evaluation behind mu and
+    eta: sequences are visited in a seeded random order and, once the budget is spent (also in
+    the middle of one search, whose sequence is then dropped from mu and eta), the rest only
+    contribute to alpha. mu and eta are then estimates from ``full_sequences`` sequences.
     """
     if metrics not in ("all", "alpha"):
         raise DesignError(f"metrics must be 'all' or 'alpha', got {metrics!r}")
@@ -141,31 +152,77 @@ def cell_stats(
     if exhaustive is None:
         exhaustive = population <= EXHAUSTIVE_LIMIT
     t0 = time.perf_counter()
-    if exhaustive:
-        indices: Iterator[int] | list[int] = range(population)
-    else:
-        indices = sample_indices(n, h, samples, seed)
-    feasible = 0
-    total_solutions = 0
-    explored_total = 0
-    count = 0
+    indices = list(range(population)) if exhaustive else sample_indices(n, h, samples, seed)
+    if budget_s is not None:
+        random.Random(seed).shuffle(indices)
+    feasible = full = full_feasible = 0
+    total_solutions = explored_total = 0
+    full_phase = metrics == "all"
+    deadline = None if budget_s is None else t0 + budget_s
     for i in indices:
-        ok, sols, explored = evaluate(generate_sequence(n, h, i), h, metrics)
-        count += 1
+        w = generate_sequence(n, h, i)
+        if full_phase:
+            try:
+                ok, sols, explored = evaluate(w, h, deadline=deadline)
+            except SearchLimit:
+                full_phase = False  # the rest only count towards alpha
+            else:
+                full += 1
+                full_feasible += ok
+                total_solutions += sols
+                explored_total += explored
+                feasible += ok
+                if deadline is not None and time.perf_counter() > deadline:
+                    full_phase = False
+                continue
+        ok, _, _ = evaluate(w, h, "alpha")
         feasible += ok
-        total_solutions += sols
-        explored_total += explored
     seconds = time.perf_counter() - t0
-    denom = math.factorial(h) ** 2
     return CellStats(
         n=n,
         h=h,
         population=population,
-        sequences=count,
+        sequences=len(indices),
         feasible=feasible,
-        alpha=feasible / count,
-        mu=(total_solutions / feasible) if feasible and metrics == "all" else None,
-        eta=explored_total / count / denom if metrics == "all" else None,
+        alpha=feasible / len(indices),
+        mu=total_solutions / full_feasible if full_feasible else None,
+        eta=explored_total / full / math.factorial(h) ** 2 if full else None,
         exhaustive=bool(exhaustive),
         seconds=seconds,
+        full_sequences=full,
     )
+
+
+def _cell_job(args: tuple) -> dict:
+    n, h, samples, seed, budget_s = args
+    return cell_stats(n, h, samples=samples, seed=seed, budget_s=budget_s).as_json()
+
+
+def grid(
+    n_max: int,
+    *,
+    n_min: int = 1,
+    workers: int = 2,
+    samples: int = EXHAUSTIVE_LIMIT,
+    seed: int = 1,
+    budget_s: float | None = None,
+    progress: bool = True,
+) -> list[dict]:
+    """The Fig. S24 grid: every cell n_min <= n <= n_max, 1 <= h <= n, on a process pool.
+
+    Exhaustive where S(n, h) <= 10^4, else ``samples`` Monte Carlo sequences; ``budget_s``
+    per cell as in :func:`cell_stats`. Cells are returned in (n, h) order.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tqdm import tqdm
+
+    jobs = [(n, h, samples, seed, budget_s) for n in range(n_min, n_max + 1) for h in range(1, n + 1)]
+    # large cells first so the pool is not left waiting on one straggler at the end
+    jobs.sort(key=lambda j: -(j[1] * min(stirling2(j[0], j[1]), samples)))
+    out = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        it = pool.map(_cell_job, jobs)
+        for cell in tqdm(it, total=len(jobs), desc="S24 grid", unit="cell", disable=not progress):
+            out.append(cell)
+    return sorted(out, key=lambda c: (c["n"], c["h"]))

@@ -159,5 +159,43 @@ def design_stats(n, h, exhaustive, samples, seed, as_json):
         click.echo(f"  {cell.seconds:.2f} s")
 
 
+@design.command("grid")
+@click.option("--n-max", default=16, show_default=True, type=click.IntRange(1, 40))
+@click.option("--n-min", default=1, show_default=True, type=click.IntRange(1, 40))
+@click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256))
+@click.option("--samples", default=10_000, show_default=True, type=click.IntRange(min=1),
+              help="Monte Carlo samples where S(n,h) exceeds 10^4.")
+@click.option("--seed", default=1, show_default=True, type=int)
+@click.option("--budget", "budget_s", default=4.0, show_default=True, type=float,
+              help="Seconds per cell for the full evaluation behind mu and eta (alpha always "
+                   "uses every sequence); 0 means no limit.")
+@click.option("--out", type=click.Path(dir_okay=False), help="Write the cells as JSON.")
+@click.option("--plot", type=click.Path(dir_okay=False), help="Fig. S24 heat maps (.png/.svg).")
+def design_grid(n_max, n_min, workers, samples, seed, budget_s, out, plot):
+    """The Fig. S24 grid of alpha, mu and eta over n <= N_MAX, with a progress bar."""
+    from snapbench.design import stats
+
+    if n_min > n_max:
+        raise BadInput(f"--n-min {n_min} is larger than --n-max {n_max}")
+    t0 = time.perf_counter()
+    cells = stats.grid(n_max, n_min=n_min, workers=workers, samples=samples, seed=seed,
+                       budget_s=budget_s or None)
+    elapsed = time.perf_counter() - t0
+    if out:
+        with open(out, "w") as f:
+            json.dump({"elapsed_s": elapsed, "budget_s": budget_s, "cells": cells}, f, indent=1)
+    if plot:
+        from snapbench.design.figures import plot_s24
+
+        plot_s24(cells, plot)
+    click.echo(f"{len(cells)} cells in {elapsed:.1f} s on {workers} worker(s)")
+    click.echo("n   min alpha (at h)   cells where mu/eta used a subset")
+    for n in range(n_min, n_max + 1):
+        row = [c for c in cells if c["n"] == n]
+        worst = min(row, key=lambda c: c["alpha"])
+        partial = [c["h"] for c in row if c["full_sequences"] < c["sequences"]]
+        click.echo(f"{n:<3} {worst['alpha']:.4f} (h={worst['h']})   {partial or '-'}")
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()
