@@ -1,0 +1,88 @@
+"""Shared driver pieces: the instrument error and the Firmata link over pyfirmata2."""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable
+
+from . import firmata_codec as fc
+
+
+class InstrumentError(RuntimeError):
+    """A hardware problem, naming the instrument, what happened and what to check."""
+
+    def __init__(self, instrument: str, what: str, check: str) -> None:
+        self.instrument = instrument
+        self.what = what
+        self.check = check
+        super().__init__(f"{instrument}: {what}; check {check}")
+
+
+class FirmataLink:
+    """One Arduino running ConfigurableFirmata, opened with the unmodified pyfirmata2.
+
+    pyfirmata2's sysex handler table is shared by every Board of the process, so one link owns
+    the AccelStepper handler and dispatches replies to the registered listeners.
+    """
+
+    def __init__(self, port: str, *, baud: int = 57600, setup_wait_s: float = 5.0,
+                 sampling_ms: int = 5) -> None:
+        import pyfirmata2
+        import serial
+
+        self._serial_errors = (serial.SerialException, OSError, AttributeError, TypeError)
+        # pyfirmata2 waits this long after opening for the Arduino's auto-reset
+        pyfirmata2.pyfirmata2.BOARD_SETUP_WAIT_TIME = setup_wait_s
+        self.port = port
+        try:
+            self.board = pyfirmata2.Arduino(port, baudrate=baud)
+        except self._serial_errors as e:
+            raise InstrumentError(
+                "arduino", f"cannot open {port}: {e}",
+                "the USB cable, the port name in the rig config and that no other program "
+                "holds the port") from None
+        self._stepper_listeners: list[Callable[[list[int]], None]] = []
+        self._lock = threading.Lock()
+        self.board.add_cmd_handler(fc.ACCELSTEPPER, self._on_stepper)
+        self.board.samplingOn(sampling_ms)
+        self.closed = False
+
+    @property
+    def firmware(self) -> str | None:
+        return self.board.firmware
+
+    def _on_stepper(self, *data: int) -> None:
+        for fn in list(self._stepper_listeners):
+            fn(list(data))
+
+    def on_stepper_reply(self, fn: Callable[[list[int]], None]) -> None:
+        self._stepper_listeners.append(fn)
+
+    def alive(self) -> bool:
+        sp = getattr(self.board, "sp", None)
+        thread = getattr(self.board, "samplerThread", None)
+        return bool(sp is not None and sp.is_open and not self.closed
+                    and thread is not None and thread.is_alive())
+
+    def sysex(self, instrument: str, cmd: int, body: list[int]) -> None:
+        self.write(instrument, lambda: self.board.send_sysex(cmd, body))
+
+    def write(self, instrument: str, fn: Callable[[], None]) -> None:
+        if not self.alive():
+            raise InstrumentError(instrument, "the serial link to the Arduino is lost",
+                                  "the USB cable and the board's power, then reconnect")
+        try:
+            with self._lock:
+                fn()
+        except self._serial_errors as e:
+            raise InstrumentError(instrument, f"serial write failed ({e})",
+                                  "the USB cable and the board's power, then reconnect") from None
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.board.exit()
+        except self._serial_errors:
+            pass

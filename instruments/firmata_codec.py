@@ -1,0 +1,261 @@
+"""Sans-I/O Firmata and AccelStepperFirmata codec: bytes in, messages out, no port.
+
+The host side (our drivers) sends through pyfirmata2; the board side (the simulated Arduino)
+parses with :class:`FirmataParser`. Both use the encoders here, tested with byte vectors.
+
+AccelStepperFirmata (ConfigurableFirmata, sysex 0x62) pitfalls, as the firmware has them:
+
+* positions and step counts are **sign and magnitude**, not two's complement: 7-bit groups of
+  the magnitude, sign flag 0x08 in the fifth byte. The firmware's decoder drops magnitude bits
+  28..31, so only |n| < 2^28 survives; :func:`encode_signed` refuses larger values.
+* speed and acceleration use the feature's own float: a 23-bit significand, a base-10 exponent
+  biased by 11 in bits 23-26 and the sign in bit 27, in four 7-bit bytes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+# Firmata command bytes
+DIGITAL_MESSAGE = 0x90
+ANALOG_MESSAGE = 0xE0
+REPORT_ANALOG = 0xC0
+REPORT_DIGITAL = 0xD0
+SET_PIN_MODE = 0xF4
+REPORT_VERSION = 0xF9
+SYSTEM_RESET = 0xFF
+START_SYSEX = 0xF0
+END_SYSEX = 0xF7
+REPORT_FIRMWARE = 0x79
+SAMPLING_INTERVAL = 0x7A
+CAPABILITY_QUERY = 0x6B
+
+ACCELSTEPPER = 0x62
+STEPPER_CONFIG = 0x00
+STEPPER_ZERO = 0x01
+STEPPER_STEP = 0x02
+STEPPER_TO = 0x03
+STEPPER_ENABLE = 0x04
+STEPPER_STOP = 0x05
+STEPPER_REPORT_POSITION = 0x06
+STEPPER_SET_ACCELERATION = 0x08
+STEPPER_SET_SPEED = 0x09
+STEPPER_MOVE_COMPLETE = 0x0A
+
+# interface byte: wire count in the upper 3 bits, step size 1/2^k in bits 1-3, enable pin bit 0
+INTERFACE_DRIVER = 0b001 << 4
+STEP_WHOLE = 0b000 << 1
+STEP_HALF = 0b001 << 1
+
+MAX_MAGNITUDE = (1 << 28) - 1
+MAX_SIGNIFICAND = (1 << 23) - 1
+
+
+class CodecError(ValueError):
+    pass
+
+
+def encode_signed(value: int) -> list[int]:
+    """Sign-and-magnitude 32-bit integer as AccelStepperFirmata sends it (5 bytes)."""
+    value = int(value)
+    mag = abs(value)
+    if mag > MAX_MAGNITUDE:
+        raise CodecError(
+            f"step count {value} exceeds the 28-bit magnitude AccelStepperFirmata can carry "
+            f"(|n| <= {MAX_MAGNITUDE})"
+        )
+    out = [mag & 0x7F, (mag >> 7) & 0x7F, (mag >> 14) & 0x7F, (mag >> 21) & 0x7F, 0]
+    if value < 0:
+        out[4] |= 0x08
+    return out
+
+
+def decode_signed(data) -> int:
+    """Inverse of :func:`encode_signed`, as the firmware decodes (bits 28+ are dropped)."""
+    if len(data) != 5 or any(not 0 <= b < 0x80 for b in data):
+        raise CodecError(f"expected five 7-bit bytes, got {list(data)}")
+    mag = data[0] | data[1] << 7 | data[2] << 14 | data[3] << 21
+    return -mag if data[4] & 0x08 else mag
+
+
+def encode_float(value: float) -> list[int]:
+    """AccelStepperFirmata custom float (4 bytes): significand * 10^(exponent - 11)."""
+    if not math.isfinite(value):
+        raise CodecError(f"cannot encode {value} as an AccelStepperFirmata float")
+    sign = 1 if value < 0 else 0
+    v = abs(float(value))
+    if v == 0:
+        sig, exp = 0, 0
+    else:
+        exp = math.floor(math.log10(v))
+        sig = v / 10.0**exp
+        # shift the decimal right while it is not an integer and precision remains
+        while abs(sig - round(sig)) > 1e-9 * max(1.0, sig) and sig * 10 <= MAX_SIGNIFICAND:
+            sig *= 10
+            exp -= 1
+        while sig > MAX_SIGNIFICAND:
+            sig /= 10
+            exp += 1
+        sig = int(round(sig)) if abs(sig - round(sig)) <= 1e-9 * max(1.0, sig) else int(sig)
+    biased = exp + 11
+    if not 0 <= biased <= 15:
+        raise CodecError(f"{value} is outside the AccelStepperFirmata float range")
+    return [sig & 0x7F, (sig >> 7) & 0x7F, (sig >> 14) & 0x7F,
+            ((sig >> 21) & 0x03) | (biased & 0x0F) << 2 | sign << 6]
+
+
+def decode_float(data) -> float:
+    if len(data) != 4 or any(not 0 <= b < 0x80 for b in data):
+        raise CodecError(f"expected four 7-bit bytes, got {list(data)}")
+    sig = data[0] | data[1] << 7 | data[2] << 14 | (data[3] & 0x03) << 21
+    exp = ((data[3] >> 2) & 0x0F) - 11
+    v = sig * 10.0**exp
+    return -v if (data[3] >> 6) & 1 else v
+
+
+# --- host -> board message bodies (the data of send_sysex(ACCELSTEPPER, data)) --------------
+
+
+def stepper_config(device: int, step_pin: int, dir_pin: int, *, half_step: bool = True,
+                   enable_pin: int | None = None) -> list[int]:
+    iface = INTERFACE_DRIVER | (STEP_HALF if half_step else STEP_WHOLE)
+    body = [STEPPER_CONFIG, device, iface | (1 if enable_pin is not None else 0), step_pin, dir_pin]
+    if enable_pin is not None:
+        body.append(enable_pin)
+    return body
+
+
+def stepper_step(device: int, steps: int) -> list[int]:
+    return [STEPPER_STEP, device, *encode_signed(steps)]
+
+
+def stepper_to(device: int, position: int) -> list[int]:
+    return [STEPPER_TO, device, *encode_signed(position)]
+
+
+def stepper_zero(device: int) -> list[int]:
+    return [STEPPER_ZERO, device]
+
+
+def stepper_enable(device: int, on: bool) -> list[int]:
+    return [STEPPER_ENABLE, device, 1 if on else 0]
+
+
+def stepper_stop(device: int) -> list[int]:
+    return [STEPPER_STOP, device]
+
+
+def stepper_report_position(device: int) -> list[int]:
+    return [STEPPER_REPORT_POSITION, device]
+
+
+def stepper_speed(device: int, steps_per_s: float) -> list[int]:
+    return [STEPPER_SET_SPEED, device, *encode_float(steps_per_s)]
+
+
+def stepper_acceleration(device: int, steps_per_s2: float) -> list[int]:
+    return [STEPPER_SET_ACCELERATION, device, *encode_float(steps_per_s2)]
+
+
+def stepper_position_reply(kind: int, device: int, position: int) -> list[int]:
+    """Board -> host body of a position report (0x06) or move complete (0x0A)."""
+    return [kind, device, *encode_signed(position)]
+
+
+def sysex(cmd: int, body: list[int]) -> bytes:
+    return bytes([START_SYSEX, cmd, *body, END_SYSEX])
+
+
+# --- board -> host frames -------------------------------------------------------------------
+
+
+def report_version(major: int = 2, minor: int = 7) -> bytes:
+    return bytes([REPORT_VERSION, major, minor])
+
+
+def report_firmware(name: str, major: int = 3, minor: int = 2) -> bytes:
+    body = [major, minor]
+    for ch in name.encode("ascii"):
+        body += [ch & 0x7F, ch >> 7]
+    return sysex(REPORT_FIRMWARE, body)
+
+
+def digital_message(port: int, mask: int) -> bytes:
+    return bytes([DIGITAL_MESSAGE | port, mask & 0x7F, (mask >> 7) & 0x7F])
+
+
+def analog_message(pin: int, value: int) -> bytes:
+    return bytes([ANALOG_MESSAGE | pin, value & 0x7F, (value >> 7) & 0x7F])
+
+
+# --- board-side parser of host bytes ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Message:
+    """One host command: ``kind`` is the command byte (channel stripped), ``channel`` the low
+    nibble for channel commands, ``data`` the data bytes (the sysex body for START_SYSEX, whose
+    ``channel`` is then the sysex command)."""
+
+    kind: int
+    channel: int
+    data: tuple[int, ...]
+
+
+_LENGTHS = {DIGITAL_MESSAGE: 2, ANALOG_MESSAGE: 2, REPORT_ANALOG: 1, REPORT_DIGITAL: 1}
+
+
+class FirmataParser:
+    """Incremental parser: ``feed(bytes)`` returns the complete messages found so far."""
+
+    def __init__(self) -> None:
+        self._buf: list[int] = []
+        self._sysex: list[int] | None = None
+
+    def feed(self, data: bytes) -> list[Message]:
+        out: list[Message] = []
+        for b in data:
+            if self._sysex is not None:
+                if b == END_SYSEX:
+                    body = self._sysex
+                    self._sysex = None
+                    if body:
+                        out.append(Message(START_SYSEX, body[0], tuple(body[1:])))
+                elif b & 0x80:
+                    self._sysex = None  # malformed: a command byte inside sysex; drop it
+                    self._start(b, out)
+                else:
+                    self._sysex.append(b)
+                continue
+            if b & 0x80:
+                self._start(b, out)
+                continue
+            if not self._buf:
+                continue  # stray data byte
+            self._buf.append(b)
+            self._complete(out)
+        return out
+
+    def _start(self, b: int, out: list[Message]) -> None:
+        if b == START_SYSEX:
+            self._sysex = []
+            self._buf = []
+        elif b in (REPORT_VERSION, SYSTEM_RESET):
+            self._buf = []
+            out.append(Message(b, 0, ()))
+        else:
+            self._buf = [b]
+            self._complete(out)
+
+    def _complete(self, out: list[Message]) -> None:
+        head = self._buf[0]
+        kind = head if head >= 0xF0 else head & 0xF0
+        need = 2 if kind == SET_PIN_MODE else _LENGTHS.get(kind)
+        if need is None:
+            self._buf = []
+            return
+        if len(self._buf) - 1 == need:
+            ch = 0 if kind == SET_PIN_MODE else head & 0x0F
+            out.append(Message(kind, ch, tuple(self._buf[1:])))
+            self._buf = []

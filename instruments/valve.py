@@ -1,0 +1,72 @@
+"""Festo proportional pressure valve: a setpoint in kPa becomes an analog reference.
+
+Through Arduino PWM (``valve.output = "pwm"``, duty = setpoint / full scale, 8 bits) or a DAQ
+analog output (``"daq"``, 0-10 V). Setpoints are range-checked against the software ceiling
+``valve.max_kpa``; with ``slew_kpa_s`` set, changes are ramped in 10 ms increments of the clock.
+``vent()`` (0 kPa) is the safe state.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .base import FirmataLink, InstrumentError
+from .clock import Clock
+from .config import ValveConfig
+
+
+class ProportionalValve:
+    NAME = "valve"
+    RAMP_DT_S = 0.01
+
+    def __init__(self, cfg: ValveConfig, clock: Clock, *, link: FirmataLink | None = None,
+                 daqmx=None) -> None:
+        self.cfg = cfg
+        self.clock = clock
+        self.setpoint_kpa = 0.0
+        self._link = link
+        if cfg.output == "pwm":
+            if link is None:
+                raise InstrumentError(self.NAME, "PWM output needs the Arduino link",
+                                      "valve.output in the rig config")
+            try:
+                self._pin = link.board.get_pin(f"d:{cfg.pin}:p")
+            except Exception as e:  # pyfirmata2 raises IOError/InvalidPinDefError
+                raise InstrumentError(self.NAME, f"pin {cfg.pin} cannot do PWM ({e})",
+                                      "valve.pin: on an Uno PWM pins are 3, 5, 6, 9, 10, 11") from None
+            self._write = self._write_pwm
+        else:
+            self._task = daqmx.Task()
+            self._task.ao_channels.add_ao_voltage_chan(cfg.channel, min_val=0.0, max_val=10.0)
+            self._write = self._write_ao
+        self._write(0.0)
+
+    def _write_pwm(self, kpa: float) -> None:
+        duty = kpa / self.cfg.full_scale_kpa
+        self._link.write(self.NAME, lambda: self._pin.write(duty))
+
+    def _write_ao(self, kpa: float) -> None:
+        self._task.write(10.0 * kpa / self.cfg.full_scale_kpa)
+
+    def set_kpa(self, kpa: float) -> None:
+        """Command the line pressure (kPa); ramps when a slew limit is configured."""
+        if not math.isfinite(kpa) or not 0.0 <= kpa <= self.cfg.max_kpa:
+            raise ValueError(
+                f"valve: setpoint {kpa} kPa outside 0-{self.cfg.max_kpa:g} kPa (valve.max_kpa)")
+        slew = self.cfg.slew_kpa_s
+        if slew:
+            step = slew * self.RAMP_DT_S
+            while abs(kpa - self.setpoint_kpa) > step:
+                self.setpoint_kpa += math.copysign(step, kpa - self.setpoint_kpa)
+                self._write(self.setpoint_kpa)
+                self.clock.sleep(self.RAMP_DT_S)
+        self.setpoint_kpa = kpa
+        self._write(kpa)
+
+    def vent(self) -> None:
+        """Safe state: 0 kPa at once (no ramp). Never raises on a dead link."""
+        self.setpoint_kpa = 0.0
+        try:
+            self._write(0.0)
+        except InstrumentError:
+            pass

@@ -1,0 +1,345 @@
+"""Physics of the simulated rig: actuator PV curves, the water circuit, the supply line, keys.
+
+Units: pressure kPa, volume µL, time s, displacement mm, force N.
+
+An actuator's quasi-static behaviour is an equilibrium path in the (V, p) plane that may fold
+back in V (an S-curve). Under volume control the stable branches are the stretches where V
+increases along the path; at the end of one the shell jumps at constant volume to the next
+(an isochoric snap, ▶), and below the start of a branch it jumps back (◀). Under pressure
+control it behaves as a hysteron with p_max (maximum of the first branch) and p_min (minimum of
+the last). :class:`PVCurve` holds the path; :func:`synthetic_curve` builds one from thresholds
+and volumes; any tabulated path (for example from the shell model) works the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+P_ATM_KPA = 101.325
+
+
+class PhysicsError(ValueError):
+    pass
+
+
+@dataclass
+class PVCurve:
+    """An equilibrium path (V, p, y) with its volume-controlled branches.
+
+    ``v_ul``, ``p_kpa``, ``y_mm``: the path in order of increasing deformation; V may fold back.
+    """
+
+    v_ul: np.ndarray
+    p_kpa: np.ndarray
+    y_mm: np.ndarray
+    branches: list[tuple[int, int]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.v_ul = np.asarray(self.v_ul, float)
+        self.p_kpa = np.asarray(self.p_kpa, float)
+        self.y_mm = np.asarray(self.y_mm, float)
+        n = self.v_ul.size
+        if n < 3 or self.p_kpa.size != n or self.y_mm.size != n:
+            raise PhysicsError("a PV curve needs at least 3 points of V, p and y of equal length")
+        if not (np.all(np.isfinite(self.v_ul)) and np.all(np.isfinite(self.p_kpa))):
+            raise PhysicsError("the PV curve contains NaN or infinite values")
+        dv = np.diff(self.v_ul)
+        rising = dv > 0
+        self.branches = []
+        i = 0
+        while i < n - 1:
+            j = i
+            while j < n - 1 and rising[j] == rising[i]:
+                j += 1
+            if rising[i]:
+                self.branches.append((i, j))
+            i = j
+        if not self.branches:
+            raise PhysicsError("the PV curve never increases in volume")
+        for k in range(len(self.branches) - 1):
+            if not self.v_start(k + 1) < self.v_end(k):
+                raise PhysicsError(f"branches {k} and {k + 1} do not overlap in volume")
+        if len(self.branches) > 2:
+            ups = [self.v_end(k) for k in range(len(self.branches) - 1)]
+            downs = [self.v_start(k + 1) for k in range(len(self.branches) - 1)]
+            if np.any(np.diff(ups) <= 0) or np.any(np.diff(downs) <= 0):
+                raise PhysicsError("snap volumes must increase from one fold to the next")
+
+    def v_start(self, k: int) -> float:
+        return float(self.v_ul[self.branches[k][0]])
+
+    def v_end(self, k: int) -> float:
+        return float(self.v_ul[self.branches[k][1]])
+
+    @property
+    def n_branches(self) -> int:
+        return len(self.branches)
+
+    def snap_volumes(self) -> list[tuple[float, float]]:
+        """(▶ inflation, ◀ deflation) isochoric threshold volumes of each fold."""
+        return [(self.v_end(k), self.v_start(k + 1)) for k in range(self.n_branches - 1)]
+
+    def branch_arrays(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a, b = self.branches[k]
+        return self.v_ul[a : b + 1], self.p_kpa[a : b + 1], self.y_mm[a : b + 1]
+
+    def _slopes(self) -> list[np.ndarray]:
+        cached = getattr(self, "_slope_cache", None)
+        if cached is None:
+            cached = []
+            for k in range(self.n_branches):
+                bv, _, by = self.branch_arrays(k)
+                cached.append(np.gradient(by, bv) if bv.size > 1 else np.zeros(1))
+            self._slope_cache = cached
+        return cached
+
+    @property
+    def p_max(self) -> float:
+        """Isobaric threshold on inflation: first local maximum of p (first branch)."""
+        _, p, _ = self.branch_arrays(0)
+        return float(p.max())
+
+    @property
+    def p_min(self) -> float:
+        """Isobaric threshold on deflation: minimum of p on the last branch."""
+        _, p, _ = self.branch_arrays(self.n_branches - 1)
+        return float(p.min())
+
+    def branch_state(self, v: np.ndarray, start: int) -> np.ndarray:
+        """Branch index at each volume of a volume history, from branch ``start``.
+
+        Each fold is a relay on V (on above its ▶ volume, off below its ◀ volume), so the
+        whole history is vectorised with a forward fill per fold.
+        """
+        v = np.asarray(v, float)
+        state = np.zeros(v.size, dtype=np.int64)
+        for k, (up, down) in enumerate(self.snap_volumes()):
+            on = v > up
+            off = v < down
+            decisive = on | off
+            idx = np.where(decisive, np.arange(v.size), -1)
+            np.maximum.accumulate(idx, out=idx)
+            init = start > k
+            rel = np.where(idx >= 0, on[np.maximum(idx, 0)], init)
+            state += rel
+        return state
+
+    def evaluate(self, v: np.ndarray, branch: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p, y, dy/dV) on the given branches at volumes v (extrapolated flat at the ends)."""
+        p = np.empty(v.size)
+        y = np.empty(v.size)
+        dy = np.empty(v.size)
+        slopes = self._slopes()
+        first = int(branch[0]) if branch.size else 0
+        uniform = branch.size and bool(np.all(branch == first))
+        for k in ([first] if uniform else range(self.n_branches)):
+            m = slice(None) if uniform else branch == k
+            bv, bp, by = self.branch_arrays(k)
+            vk = v[m]
+            p[m] = np.interp(vk, bv, bp)
+            y[m] = np.interp(vk, bv, by)
+            dy[m] = np.interp(vk, bv, slopes[k])
+        return p, y, dy
+
+    def v_at_pressure(self, p: float, branch: int) -> float:
+        """Volume on a branch where the pressure first reaches ``p`` (monotone part)."""
+        bv, bp, _ = self.branch_arrays(branch)
+        if branch == 0:
+            k = int(np.argmax(bp))
+            return float(np.interp(p, bp[: k + 1], bv[: k + 1]))
+        k = int(np.argmin(bp))
+        return float(np.interp(p, bp[k:], bv[k:]))
+
+
+def synthetic_curve(
+    p_max: float,
+    p_min: float,
+    *,
+    v_pmax: float = 350.0,
+    v_up: float = 520.0,
+    v_pmin: float = 470.0,
+    v_down: float = 300.0,
+    v_end: float = 1200.0,
+    stroke_mm: float = 6.0,
+    folds: int = 1,
+    points: int = 400,
+) -> PVCurve:
+    """A smooth S-shaped PV curve with the given thresholds and volumes.
+
+    Isobaric thresholds p_max (at volume v_pmax on the retracted branch) and p_min (at v_pmin on
+    the extended branch); isochoric snaps at v_up (▶) and v_down (◀). ``folds`` > 1 adds
+    intermediate branches (a curve with several snaps, Fig. 3A sample 4). The apex rises by
+    ``stroke_mm`` between the retracted and extended branch.
+    """
+    if not p_max > p_min:
+        raise PhysicsError(f"p_max ({p_max} kPa) must be greater than p_min ({p_min} kPa)")
+    if not 0 < v_down < v_pmin < v_up < v_end or not 0 < v_pmax < v_up:
+        raise PhysicsError(
+            "volumes must satisfy 0 < v_down < v_pmin < v_up < v_end and v_pmax < v_up "
+            f"(got v_down={v_down}, v_pmin={v_pmin}, v_up={v_up}, v_pmax={v_pmax}, v_end={v_end})"
+        )
+    if folds < 1:
+        raise PhysicsError("folds must be >= 1")
+
+    def retracted(v):
+        s = v / v_pmax
+        return p_max * s * np.exp(1 - s)
+
+    p_up = retracted(v_up)
+    p_dn_target = p_min + 0.5 * (retracted(v_down) - p_min)
+    p_after_up = p_min + 0.45 * (p_up - p_min)
+    k_hi = (p_after_up - p_min) / (v_up - v_pmin) ** 2
+    slope_up = 2 * k_hi * (v_up - v_pmin)
+
+    def extended(v):
+        lo = p_min + (p_dn_target - p_min) * ((v_pmin - v) / (v_pmin - v_down)) ** 2
+        mid = p_min + k_hi * (v - v_pmin) ** 2
+        # beyond the inflation snap the extended shell stiffens only linearly
+        hi = p_after_up + slope_up * (v - v_up)
+        return np.where(v < v_pmin, lo, np.where(v < v_up, mid, hi))
+
+    du = 0.15 * (v_end - v_up) / folds
+    dd = 0.5 * (v_pmin - v_down) / folds
+    ups = [v_up + f * du for f in range(folds)]
+    downs = [v_down + f * dd for f in range(folds)]
+    spans = [(0.0, ups[0])] + [(downs[f], ups[f + 1]) for f in range(folds - 1)]
+    spans.append((downs[-1], v_end))
+    segs_v, segs_p, segs_y = [], [], []
+    for k, (a, b) in enumerate(spans):
+        w = k / folds
+        vb = np.linspace(a, b, points)
+        pb = (1 - w) * retracted(vb) + w * extended(vb)
+        yb = 0.002 * vb + w * stroke_mm
+        if segs_v:  # the unstable stretch between two branches: a straight line
+            segs_v.append(np.linspace(segs_v[-1][-1], vb[0], 12)[1:-1])
+            segs_p.append(np.linspace(segs_p[-1][-1], pb[0], 12)[1:-1])
+            segs_y.append(np.linspace(segs_y[-1][-1], yb[0], 12)[1:-1])
+        segs_v.append(vb)
+        segs_p.append(pb)
+        segs_y.append(yb)
+    return PVCurve(np.concatenate(segs_v), np.concatenate(segs_p), np.concatenate(segs_y))
+
+
+@dataclass
+class ActuatorModel:
+    """One actuator: its PV curve and the effects around it.
+
+    * Mullins softening: pressures scaled by ``1 + mullins * exp(-cycles / mullins_cycles)``.
+    * Rate dependence: ``viscous_kpa_s_per_ul * dV/dt`` added (inflation reads higher).
+    * Apex load ``load_n``: eq. 8, ``p += F_y * dy/dV`` (1 N*mm/µL = 1000 kPa).
+    * Fatigue drift: pressures scaled by ``1 + drift_per_cycle * cycles``.
+    * Burst above ``burst_kpa``: the actuator leaks everything and reads 0 kPa from then on.
+    """
+
+    curve: PVCurve
+    name: str = "A"
+    mullins: float = 0.06
+    mullins_cycles: float = 1.5
+    viscous_kpa_s_per_ul: float = 0.002
+    load_n: float = 0.0
+    drift_per_cycle: float = 0.0
+    burst_kpa: float | None = None
+    key_threshold_mm: float | None = None
+
+    branch: int = 0
+    cycles: int = 0
+    burst: bool = False
+
+    def scale(self) -> float:
+        return (1.0 + self.mullins * np.exp(-self.cycles / self.mullins_cycles)) * (
+            1.0 + self.drift_per_cycle * self.cycles
+        )
+
+    def respond_volume(self, v: np.ndarray, dvdt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pressure and apex height along a volume history; updates branch and cycle count."""
+        if self.burst:
+            return np.zeros(v.size), np.zeros(v.size)
+        br = self.curve.branch_state(v, self.branch)
+        p, y, dy = self.curve.evaluate(v, br)
+        scale = self.scale()
+        p = p * scale + self.viscous_kpa_s_per_ul * dvdt + 1000.0 * self.load_n * dy
+        # cycles: completed returns to the first branch after reaching the last
+        last = self.curve.n_branches - 1
+        if last > 0:
+            seq = np.concatenate([[self.branch], br])
+            ups = np.flatnonzero((seq[1:] == last) & (seq[:-1] != last))
+            downs = np.flatnonzero((seq[1:] == 0) & (seq[:-1] != 0))
+            self.cycles += int(downs.size if ups.size >= downs.size else ups.size)
+        self.branch = int(br[-1]) if br.size else self.branch
+        if self.burst_kpa is not None and np.any(p > self.burst_kpa):
+            k = int(np.argmax(p > self.burst_kpa))
+            self.burst = True
+            p[k:] = 0.0
+        return p, y
+
+    def thresholds(self) -> tuple[float, float]:
+        """Isobaric (p_max, p_min) now, with softening, drift and load (kPa)."""
+        s = self.scale()
+        pmax, pmin = self.curve.p_max * s, self.curve.p_min * s
+        if self.load_n:
+            v1 = self.curve.v_at_pressure(self.curve.p_max, 0)
+            v2 = self.curve.v_at_pressure(self.curve.p_min, self.curve.n_branches - 1)
+            _, _, d1 = self.curve.evaluate(np.array([v1]), np.array([0]))
+            _, _, d2 = self.curve.evaluate(np.array([v2]), np.array([self.curve.n_branches - 1]))
+            pmax += 1000.0 * self.load_n * float(d1[0])
+            pmin += 1000.0 * self.load_n * float(d2[0])
+        return pmax, pmin
+
+    def respond_pressure(self, p: np.ndarray) -> np.ndarray:
+        """Extended state (bool) along a line-pressure history under pressure control."""
+        if self.burst:
+            return np.zeros(p.size, bool)
+        pmax, pmin = self.thresholds()
+        up = p > pmax
+        dn = p < pmin
+        idx = np.where(up | dn, np.arange(p.size), -1)
+        np.maximum.accumulate(idx, out=idx)
+        init = self.branch == self.curve.n_branches - 1
+        ext = np.where(idx >= 0, up[np.maximum(idx, 0)], init)
+        seq = np.concatenate([[init], ext])
+        self.cycles += int(np.count_nonzero(seq[1:] & ~seq[:-1]))
+        self.branch = self.curve.n_branches - 1 if ext[-1] else 0
+        if self.burst_kpa is not None and np.any(p > self.burst_kpa):
+            self.burst = True
+        return ext
+
+
+@dataclass
+class SupplyLine:
+    """Pressure line behind the proportional valve: first-order lag, slew limit, range.
+
+    ``setpoint`` is what the valve is told (kPa); ``stuck`` freezes the output (fault).
+    """
+
+    tau_s: float = 0.05
+    slew_kpa_s: float = 400.0
+    max_kpa: float = 200.0
+    pressure: float = 0.0
+    setpoint: float = 0.0
+    stuck: bool = False
+
+    def run(self, t: np.ndarray, t_prev: float) -> np.ndarray:
+        """Line pressure at times ``t`` (ascending), continuing from time ``t_prev``.
+
+        Closed form for a constant setpoint: exponential approach, with the excursion from the
+        start limited to ``slew_kpa_s * elapsed``.
+        """
+        p0 = self.pressure
+        if self.stuck or t.size == 0:
+            return np.full(t.size, p0)
+        target = min(max(self.setpoint, 0.0), self.max_kpa)
+        el = np.maximum(t - t_prev, 0.0)
+        free = target + (p0 - target) * np.exp(-el / self.tau_s)
+        lim = self.slew_kpa_s * el
+        out = p0 + np.clip(free - p0, -lim, lim)
+        self.pressure = float(out[-1])
+        return out
+
+
+def air_compliance_volume(p_kpa: np.ndarray, air_ul: float) -> np.ndarray:
+    """Volume (µL) absorbed by trapped air compressed isothermally to gauge pressure p."""
+    if air_ul <= 0:
+        return np.zeros_like(p_kpa)
+    return air_ul * (1.0 - P_ATM_KPA / (P_ATM_KPA + np.maximum(p_kpa, -0.9 * P_ATM_KPA)))

@@ -1,0 +1,252 @@
+"""The simulated rig: physics behind a simulated Arduino (pty) and a simulated DAQmx layer.
+
+``SimRig(config, actuators=...)`` builds the paper's bench: a syringe pump (stepper on the
+Arduino) pushing water into one actuator through a stopcock, a Keller transducer on an NI 9215,
+a Festo valve on a pressure line feeding several actuators, and piano keys pressed when an
+actuator's apex passes its stroke threshold. The real drivers connect to ``rig.serial_port``
+and ``rig.daqmx`` exactly as to hardware.
+
+Faults (:class:`Faults`) are scripted in tests: a serial disconnect at time t, a DAQ read
+timeout from time t, sensor saturation, a stuck valve, a leak and an actuator burst.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from snapbench.instruments.clock import RealClock, VirtualClock
+from snapbench.instruments.config import RigConfig, builtin_sim
+
+from .arduino import SimArduino, StepperState
+from .daqmx import SimDaqmx
+from .physics import ActuatorModel, PhysicsError, SupplyLine, air_compliance_volume, synthetic_curve
+
+
+@dataclass
+class Faults:
+    """Scripted hardware faults (times in the rig clock, s)."""
+
+    disconnect_at: float | None = None
+    daq_timeout_at: float | None = None
+    saturate_at: float | None = None
+    valve_stuck_at: float | None = None
+    leak_ul_s_per_kpa: float = 0.0
+    burst_kpa: float | None = None
+
+
+@dataclass
+class Noise:
+    """Transducer and DAQ imperfections (defaults: the paper's rig)."""
+
+    white_kpa: float = 0.05
+    mains_kpa: float = 0.5
+    mains_hz: float = 50.0
+    mains_phase: float = 0.3
+    drift_kpa_per_h: float = 0.05
+    offset_kpa: float = 0.8  # before zero calibration
+    quantise: bool = True
+    seed: int = 1
+
+
+def parse_actuator_spec(spec: str) -> dict:
+    """``"pmax=13.29kPa pmin=4.28kPa [vup=520uL vdown=300uL folds=2 ...]"`` -> kwargs (kPa, µL)."""
+    units = {"kpa": 1.0, "pa": 1e-3, "bar": 100.0, "mbar": 0.1, "ul": 1.0, "ml": 1000.0,
+             "": 1.0, "mm": 1.0, "n": 1.0}
+    keys = {"pmax": "p_max", "pmin": "p_min", "vpmax": "v_pmax", "vpmin": "v_pmin",
+            "vup": "v_up", "vdown": "v_down", "vend": "v_end", "stroke": "stroke_mm",
+            "folds": "folds"}
+    out: dict = {}
+    for tok in spec.replace(",", " ").split():
+        m = re.fullmatch(r"([a-zA-Z_]+)=([-+0-9.eE]+)([a-zA-Z]*)", tok)
+        if not m or m.group(1).lower() not in keys:
+            raise PhysicsError(
+                f"bad actuator spec item {tok!r}: expected key=value with a unit, keys "
+                f"{', '.join(keys)} (e.g. \"pmax=13.29kPa pmin=4.28kPa\")")
+        key, val, unit = m.group(1).lower(), float(m.group(2)), m.group(3).lower()
+        if unit not in units:
+            raise PhysicsError(f"bad unit {m.group(3)!r} in {tok!r}: use kPa, Pa, bar, uL or mL")
+        out[keys[key]] = int(val) if key == "folds" else val * units[unit]
+    if "p_max" not in out or "p_min" not in out:
+        raise PhysicsError(f"actuator spec {spec!r} needs at least pmax= and pmin=")
+    return out
+
+
+class SimRig:
+    """Physics + simulated transports. Use ``virtual=True`` (default) for virtual time."""
+
+    def __init__(
+        self,
+        config: RigConfig | None = None,
+        *,
+        actuator: ActuatorModel | None = None,
+        line_actuators: dict[str, ActuatorModel] | None = None,
+        noise: Noise | None = None,
+        faults: Faults | None = None,
+        air_ul: float = 0.0,
+        virtual: bool = True,
+    ) -> None:
+        self.config = config or builtin_sim()
+        self.clock = VirtualClock() if virtual else RealClock()
+        self.noise = noise or Noise()
+        self.faults = faults or Faults()
+        self.actuator = actuator or ActuatorModel(synthetic_curve(13.29, 4.28))
+        if self.faults.burst_kpa is not None:
+            self.actuator.burst_kpa = self.faults.burst_kpa
+        self.line_actuators = line_actuators or {}
+        self.air_ul = air_ul
+        self.line = SupplyLine(max_kpa=self.config.valve.full_scale_kpa)
+        self.stopcock = "pump"  # "pump": syringe to actuator; "reservoir"; "valve"
+        self.daq_channels = {self.config.transducer.channel}
+        self.daqmx = SimDaqmx(self)
+        self._rng = np.random.default_rng(self.noise.seed)
+        self._lock = threading.RLock()
+        self._stepper = StepperState()
+        self._ul_per_step = self.config.pump.ul_per_step
+        self._pump_zero = 0  # syringe position (steps) when the actuator circuit was closed
+        self._vol_base = 0.0  # actuator volume at that moment (µL)
+        self._lost_ul = 0.0  # leaked volume
+        self._last_t = self.clock.now()
+        self._last_v = 0.0
+        self._last_p = 0.0
+        self._line_t = self.clock.now()
+        self._contacts: dict[str, bool] = {k: False for k in self.line_actuators}
+        self.arduino = SimArduino(self, baud=self.config.arduino.baud)
+        self.serial_port = self.arduino.port
+        if self.faults.disconnect_at is not None and getattr(self.clock, "virtual", False):
+            self.clock.add_listener(self._check_disconnect)
+
+    # --- hooks from the simulated Arduino ---------------------------------------------------
+
+    def on_stepper_move(self, device: int, s: StepperState) -> None:
+        if device != self.config.pump.device:
+            return
+        with self._lock:
+            self._stepper = StepperState(**vars(s))
+
+    def on_pwm(self, pin: int, duty: float) -> None:
+        v = self.config.valve
+        if v.output == "pwm" and pin == v.pin:
+            self._advance_line(self.clock.now())
+            stuck = self.faults.valve_stuck_at is not None and self.clock.now() >= self.faults.valve_stuck_at
+            if not stuck:
+                self.line.setpoint = duty * v.full_scale_kpa
+
+    def key_inputs(self, t: float) -> dict[int, bool]:
+        self._advance_line(t)
+        pins = self.config.keys.pins
+        return {pins[name]: on for name, on in self._contacts.items() if name in pins}
+
+    def _check_disconnect(self, t: float) -> None:
+        if self.faults.disconnect_at is not None and t >= self.faults.disconnect_at:
+            self.arduino.disconnect()
+
+    # --- operator actions -------------------------------------------------------------------
+
+    def set_stopcock(self, where: str) -> None:
+        """Turn the stopcock: "pump" connects syringe and actuator, "reservoir" the syringe to
+        the water reservoir, "valve" the actuator to the pneumatic loading line."""
+        if where not in ("pump", "reservoir", "valve"):
+            raise ValueError(f"stopcock position {where!r}: expected pump, reservoir or valve")
+        now = self.clock.now()
+        with self._lock:
+            self._vol_base = self._actuator_volume(np.array([now]))[0]
+            self._pump_zero = self._stepper.position_at(now)
+            self.stopcock = where
+
+    # --- physics ----------------------------------------------------------------------------
+
+    def syringe_position(self, t: np.ndarray) -> np.ndarray:
+        s = self._stepper
+        if not s.moving or s.speed <= 0:
+            return np.full(t.shape, s.position, dtype=float)
+        n = np.floor((t - s.t0) * s.speed + 1e-9).clip(0, abs(s.target - s.position))
+        return s.position + np.sign(s.target - s.position) * n
+
+    def _actuator_volume(self, t: np.ndarray) -> np.ndarray:
+        if self.stopcock != "pump":
+            return np.full(t.shape, self._vol_base)
+        disp = (self.syringe_position(t) - self._pump_zero) * self._ul_per_step
+        return self._vol_base + disp - self._lost_ul
+
+    def true_pressure(self, t: np.ndarray) -> np.ndarray:
+        """Pressure at the transducer (kPa) at ascending times ``t`` (advances the physics)."""
+        with self._lock:
+            if self.stopcock == "valve":
+                p = self._advance_line_samples(t)
+                self._last_t = float(t[-1])
+                return p
+            if self.stopcock == "reservoir":
+                self._last_t = float(t[-1])
+                return np.zeros(t.size)
+            v = self._actuator_volume(t)
+            dt = np.diff(np.concatenate([[self._last_t], t]))
+            dv = np.diff(np.concatenate([[self._last_v], v]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dvdt = np.where(dt > 0, dv / np.where(dt > 0, dt, 1), 0.0)
+            # trapped air takes part of the displaced volume: fixed point on p
+            p = np.full(t.size, self._last_p)
+            snapshot = (self.actuator.branch, self.actuator.cycles, self.actuator.burst)
+            for _ in range(4 if self.air_ul > 0 else 1):
+                self.actuator.branch, self.actuator.cycles, self.actuator.burst = snapshot
+                va = v - air_compliance_volume(p, self.air_ul)
+                p, _ = self.actuator.respond_volume(va, dvdt)
+            if self.faults.leak_ul_s_per_kpa > 0:
+                self._lost_ul += float(np.sum(self.faults.leak_ul_s_per_kpa * p * dt))
+            self._last_t, self._last_v, self._last_p = float(t[-1]), float(v[-1]), float(p[-1])
+            return p
+
+    def _advance_line(self, t: float) -> None:
+        if t <= self._line_t:
+            return
+        grid = np.arange(self._line_t + 1e-3, t + 1e-12, 1e-3)
+        if grid.size == 0 or grid[-1] < t:
+            grid = np.append(grid, t)
+        self._advance_line_samples(grid)
+
+    def _advance_line_samples(self, t: np.ndarray) -> np.ndarray:
+        t = t[t > self._line_t]
+        if t.size == 0:
+            return np.full(1, self.line.pressure)
+        stuck = self.faults.valve_stuck_at is not None and t[0] >= self.faults.valve_stuck_at
+        self.line.stuck = stuck
+        p = self.line.run(t, self._line_t)
+        self._line_t = float(t[-1])
+        for name, act in self.line_actuators.items():
+            ext = act.respond_pressure(p)
+            self._contacts[name] = bool(ext[-1])
+        return p
+
+    def transducer_volts(self, t: np.ndarray) -> np.ndarray:
+        """What the NI 9215 sees: gain, offset, drift, mains pickup, noise, 16-bit counts."""
+        tc = self.config.transducer
+        n = self.noise
+        p = self.true_pressure(t)
+        p = p + n.offset_kpa + n.drift_kpa_per_h * t / 3600.0
+        p = p + n.mains_kpa * np.sin(2 * np.pi * n.mains_hz * t + n.mains_phase)
+        if n.white_kpa:
+            p = p + self._rng.normal(0.0, n.white_kpa, t.size)
+        volts = p / tc.gain_kpa_per_v + tc.offset_v
+        sat = self.faults.saturate_at
+        if sat is not None:
+            volts = np.where(t >= sat, tc.range_v * 1.04, volts)
+        if n.quantise:
+            lsb = 2 * tc.range_v / 65536
+            volts = np.round(volts / lsb) * lsb
+        return volts
+
+    def noise_free_pressure(self, t: np.ndarray) -> np.ndarray:
+        """The truth a perfect sensor would read (for benchmarks): no state is advanced."""
+        with self._lock:
+            saved = (self.actuator.branch, self.actuator.cycles, self._last_t, self._last_v,
+                     self._last_p, self._lost_ul)
+            p = self.true_pressure(t)
+            (self.actuator.branch, self.actuator.cycles, self._last_t, self._last_v,
+             self._last_p, self._lost_ul) = saved
+            return p
+
+    def close(self) -> None:
+        self.arduino.close()
