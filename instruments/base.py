@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import threading
 from typing import Callable
 
@@ -43,7 +44,10 @@ class FirmataLink:
                 "holds the port") from None
         self._stepper_listeners: list[Callable[[list[int]], None]] = []
         self._lock = threading.Lock()
+        self._pong = threading.Condition()
+        self._pongs = 0
         self.board.add_cmd_handler(fc.ACCELSTEPPER, self._on_stepper)
+        self.board.add_cmd_handler(fc.REPORT_VERSION, self._on_version)
         self.board.samplingOn(sampling_ms)
         self.closed = False
 
@@ -54,6 +58,26 @@ class FirmataLink:
     def _on_stepper(self, *data: int) -> None:
         for fn in list(self._stepper_listeners):
             fn(list(data))
+
+    def _on_version(self, major: int, minor: int) -> None:
+        self.board.firmata_version = (major, minor)
+        with self._pong:
+            self._pongs += 1
+            self._pong.notify_all()
+
+    def sync(self, timeout_s: float = 1.0) -> None:
+        """Barrier: return once everything the board sent before now has been handled.
+
+        Asks for the protocol version and waits for the reply, which the board sends after
+        anything it sent earlier and pyfirmata2 handles in order.
+        """
+        with self._pong:
+            want = self._pongs + 1
+        self.write("arduino", lambda: self.board.sp.write(bytes([fc.REPORT_VERSION])))
+        with self._pong:
+            if not self._pong.wait_for(lambda: self._pongs >= want, timeout_s):
+                raise InstrumentError("arduino", f"no reply to a version query in {timeout_s:g} s",
+                                      "the USB cable and that the board runs Firmata")
 
     def on_stepper_reply(self, fn: Callable[[list[int]], None]) -> None:
         self._stepper_listeners.append(fn)
@@ -85,4 +109,8 @@ class FirmataLink:
         try:
             self.board.exit()
         except self._serial_errors:
-            pass
+            with contextlib.suppress(*self._serial_errors):
+                self.board.samplingOff()
+                self.board.sp.close()
+        # pyfirmata2's __del__ calls exit() again, which writes to the closed port
+        self.board.exit = lambda: None

@@ -27,6 +27,7 @@ class KeyContacts:
     def __init__(self, link: FirmataLink, cfg: KeysConfig, clock: Clock) -> None:
         self.cfg = cfg
         self.clock = clock
+        self.link = link
         self._lock = threading.Lock()
         self._raw: dict[str, list[tuple[float, bool]]] = {n: [] for n in cfg.pins}
         self._state: dict[str, bool] = {n: False for n in cfg.pins}
@@ -47,6 +48,9 @@ class KeyContacts:
 
     def poll(self) -> list[KeyEvent]:
         """Debounced press/release events since the last poll, in time order."""
+        if getattr(self.clock, "virtual", False):
+            # in virtual time the board's reports must be in before we judge stability
+            self.link.sync()
         now = self.clock.now()
         hold = self.cfg.debounce_ms / 1000.0
         out = []

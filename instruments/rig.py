@@ -19,6 +19,19 @@ from .transducer import PressureTransducer
 from .valve import ProportionalValve
 
 
+@dataclass(frozen=True)
+class StepSample:
+    """One pump step: time (s), cumulative volume (µL), pressure mean/std (kPa), sample count,
+    direction (+1 dispensing, -1 drawing)."""
+
+    t_s: float
+    volume_ul: float
+    p_kpa: float
+    p_std_kpa: float
+    count: int
+    direction: int
+
+
 @dataclass
 class Rig:
     config: RigConfig
@@ -30,6 +43,11 @@ class Rig:
     keys: KeyContacts
     sim: object | None = None  # the SimRig behind a simulated bench
     faults: list[InstrumentError] = field(default_factory=list)
+    volume_origin_ul: float = 0.0  # pump position (as dispensed µL) where actuator volume is 0
+
+    def mark_volume_zero(self) -> None:
+        """The actuator volume is zero now (the circuit was just closed to the actuator)."""
+        self.volume_origin_ul = self.pump.dispensed_ul
 
     def safe(self) -> None:
         """Pump stopped, valve vented. Safe to call at any time, also on a dead link."""
@@ -48,6 +66,75 @@ class Rig:
                 self.faults.append(e)
             self.safe()
             raise
+
+    def stroke(self, volume_ul: float, rate_ul_s: float, sink=None, *,
+               p_ceiling_kpa: float | None = None, mains_reject: bool = True) -> list[StepSample]:
+        """One stroke of the syringe pump with the mean pressure over every step.
+
+        ``sink(sample)`` receives each :class:`StepSample` as soon as it is measured (so a
+        fault later loses nothing already read). Raises InstrumentError, after making the rig
+        safe, on overpressure above ``p_ceiling_kpa`` or when the pressure collapses to near
+        zero while inflating (an actuator burst or a disconnected tube).
+        """
+        out: list[StepSample] = []
+        with self.guarded():
+            v0 = self.pump.dispensed_ul - self.volume_origin_ul
+            move = self.pump.start(volume_ul, rate_ul_s)
+            times = move.step_times()
+            vols = move.volumes_ul(v0)
+            prev = move.t_start
+            peak = 0.0
+            low_run = 0
+            for k, (t, v) in enumerate(zip(times, vols)):
+                if not self.link.alive():
+                    raise InstrumentError("pump", f"the serial link was lost during a stroke, "
+                                          f"at {v:.0f} µL", "the USB cable and the board's power")
+                r = self.transducer.average(prev, t, mains_reject=mains_reject)
+                prev = t
+                s = StepSample(float(t), float(v), r.mean_kpa, r.std_kpa, r.count,
+                               1 if move.steps > 0 else -1)
+                out.append(s)
+                if sink is not None:
+                    sink(s)
+                if p_ceiling_kpa is not None and r.mean_kpa > p_ceiling_kpa:
+                    raise InstrumentError(
+                        "rig", f"overpressure {r.mean_kpa:.1f} kPa > ceiling {p_ceiling_kpa:g} kPa "
+                        f"at {v:.0f} µL", "the actuator and the stroke volume; pump stopped")
+                peak = max(peak, r.mean_kpa)
+                if move.steps > 0 and peak > 2.0 and r.mean_kpa < 0.1 * peak:
+                    low_run += 1
+                    if low_run >= 5:
+                        raise InstrumentError(
+                            "actuator", f"pressure collapsed from {peak:.1f} to "
+                            f"{r.mean_kpa:.2f} kPa while inflating at {v:.0f} µL (burst?)",
+                            "the actuator membrane and the tube connections")
+                else:
+                    low_run = 0
+            self.pump.wait()
+        return out
+
+    def verify_vented(self, settle_s: float = 0.5, limit_kpa: float = 2.0) -> float:
+        """After venting, the line must fall below ``limit_kpa`` within ``settle_s``."""
+        self.valve.vent()
+        self.clock.sleep(settle_s)
+        r = self.transducer.read_now(0.1)
+        if r.mean_kpa > limit_kpa:
+            raise InstrumentError(
+                "valve", f"still {r.mean_kpa:.1f} kPa {settle_s:g} s after venting (stuck?)",
+                "the valve's power and exhaust; shut the compressed-air supply by hand")
+        return r.mean_kpa
+
+    def leak_test(self, hold_s: float = 10.0, max_drop_kpa: float = 0.3) -> float:
+        """Hold the volume and watch the pressure: a drop beyond ``max_drop_kpa`` is a leak."""
+        with self.guarded():
+            p0 = self.transducer.read_now(0.2).mean_kpa
+            self.clock.sleep(hold_s)
+            p1 = self.transducer.read_now(0.2).mean_kpa
+            if p0 - p1 > max_drop_kpa:
+                raise InstrumentError(
+                    "circuit", f"pressure fell {p0 - p1:.2f} kPa in {hold_s:g} s at constant "
+                    "volume (leak)", "the clamping assembly, the stopcock and the tube fittings")
+            return p0 - p1
 
     def close(self) -> None:
         self.safe()

@@ -113,11 +113,25 @@ class SimArduino:
                 pass
 
     def disconnect(self) -> None:
-        """Simulate the USB cable being pulled: the host's port errors from now on."""
+        """Simulate the USB cable being pulled: the host's port errors from now on.
+
+        A USB-powered Uno loses power with it: the stepper stops where it is and every PWM
+        output falls to 0 V, which vents the valve.
+        """
         with self._lock:
             if self._closed:
                 return
             self._closed = True
+            now = self.clock.now()
+            for dev, s in self.state.steppers.items():
+                s.position = s.target = s.position_at(now)
+                s.moving = False
+                if hasattr(self.rig, "on_stepper_move"):
+                    self.rig.on_stepper_move(dev, s)
+            for pin in list(self.state.pwm):
+                self.state.pwm[pin] = 0.0
+                if hasattr(self.rig, "on_pwm"):
+                    self.rig.on_pwm(pin, 0.0)
             for fd in (self.master, self.slave):
                 try:
                     os.close(fd)

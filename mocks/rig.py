@@ -166,6 +166,15 @@ class SimRig:
         n = np.floor((t - s.t0) * s.speed + 1e-9).clip(0, abs(s.target - s.position))
         return s.position + np.sign(s.target - s.position) * n
 
+    def _flow(self, t: np.ndarray) -> np.ndarray:
+        """Mean flow into the actuator (µL/s): the stepper's rate while it runs. The material
+        feels the plunger's mean speed, not the 2 µL jumps of single steps."""
+        s = self._stepper
+        if self.stopcock != "pump" or not s.moving or s.speed <= 0:
+            return np.zeros(t.size)
+        rate = np.sign(s.target - s.position) * s.speed * self._ul_per_step
+        return np.where((t >= s.t0) & (t < s.end_time()), rate, 0.0)
+
     def _actuator_volume(self, t: np.ndarray) -> np.ndarray:
         if self.stopcock != "pump":
             return np.full(t.shape, self._vol_base)
@@ -182,11 +191,14 @@ class SimRig:
             if self.stopcock == "reservoir":
                 self._last_t = float(t[-1])
                 return np.zeros(t.size)
-            v = self._actuator_volume(t)
             dt = np.diff(np.concatenate([[self._last_t], t]))
-            dv = np.diff(np.concatenate([[self._last_v], v]))
-            with np.errstate(divide="ignore", invalid="ignore"):
-                dvdt = np.where(dt > 0, dv / np.where(dt > 0, dt, 1), 0.0)
+            v = self._actuator_volume(t)
+            if self.faults.leak_ul_s_per_kpa > 0:
+                # volume lost through the leak up to each sample, at the recent pressure
+                lost = np.cumsum(self.faults.leak_ul_s_per_kpa * max(self._last_p, 0.0) * dt)
+                v = v - lost
+                self._lost_ul += float(lost[-1])
+            dvdt = self._flow(t)
             # trapped air takes part of the displaced volume: fixed point on p
             p = np.full(t.size, self._last_p)
             snapshot = (self.actuator.branch, self.actuator.cycles, self.actuator.burst)
@@ -194,8 +206,6 @@ class SimRig:
                 self.actuator.branch, self.actuator.cycles, self.actuator.burst = snapshot
                 va = v - air_compliance_volume(p, self.air_ul)
                 p, _ = self.actuator.respond_volume(va, dvdt)
-            if self.faults.leak_ul_s_per_kpa > 0:
-                self._lost_ul += float(np.sum(self.faults.leak_ul_s_per_kpa * p * dt))
             self._last_t, self._last_v, self._last_p = float(t[-1]), float(v[-1]), float(p[-1])
             return p
 
