@@ -133,9 +133,13 @@ class PressureTransducer:
             self.t0 = self.clock.now()
             self._k = 0
 
+    READ_AHEAD_S = 0.1  # read at least this much per DAQ call: 100 ms latency, 10 calls/s
+
     def acquire_until(self, t: float) -> None:
         """Read the stream until it covers time ``t`` (blocks in the rig clock)."""
         need = int(np.ceil((t - self.t_acquired) / self.dt))
+        if need > 0:
+            need = max(need, int(self.READ_AHEAD_S / self.dt))
         while need > 0:
             n = min(need, self._buf.size)
             self._read(n)

@@ -202,16 +202,20 @@ def synthetic_curve(
 
     du = 0.15 * (v_end - v_up) / folds
     dd = 0.5 * (v_pmin - v_down) / folds
+    shift = (folds - 1) * du  # the extended branch moves right past the intermediate folds
     ups = [v_up + f * du for f in range(folds)]
-    downs = [v_down + f * dd for f in range(folds)]
-    spans = [(0.0, ups[0])] + [(downs[f], ups[f + 1]) for f in range(folds - 1)]
+    downs = [v_down + f * dd for f in range(folds - 1)] + [v_down + shift]
+    spans = [(0.0, ups[0])] + [(downs[k - 1], ups[k]) for k in range(1, folds)]
     spans.append((downs[-1], v_end))
     segs_v, segs_p, segs_y = [], [], []
     for k, (a, b) in enumerate(spans):
-        w = k / folds
         vb = np.linspace(a, b, points)
-        pb = (1 - w) * retracted(vb) + w * extended(vb)
-        yb = 0.002 * vb + w * stroke_mm
+        if k == folds:
+            pb = extended(vb - shift)
+        else:
+            # intermediate, partly snapped states: each fold drops the pressure by 12 %
+            pb = retracted(vb) * (1 - 0.12 * k)
+        yb = 0.002 * vb + k / folds * stroke_mm
         if segs_v:  # the unstable stretch between two branches: a straight line
             segs_v.append(np.linspace(segs_v[-1][-1], vb[0], 12)[1:-1])
             segs_p.append(np.linspace(segs_p[-1][-1], pb[0], 12)[1:-1])

@@ -105,6 +105,7 @@ class SimRig:
         self._rng = np.random.default_rng(self.noise.seed)
         self._lock = threading.RLock()
         self._stepper = StepperState()
+        self._move_window = (0.0, 0.0, 0.0)  # (start s, end s, µL/s) of the latest move
         self._ul_per_step = self.config.pump.ul_per_step
         self._pump_zero = 0  # syringe position (steps) when the actuator circuit was closed
         self._vol_base = 0.0  # actuator volume at that moment (µL)
@@ -125,6 +126,11 @@ class SimRig:
         if device != self.config.pump.device:
             return
         with self._lock:
+            if s.moving:
+                rate = np.sign(s.target - s.position) * s.speed * self._ul_per_step
+                self._move_window = (s.t0, s.end_time(), float(rate))
+            elif self._move_window[1] > self.clock.now():  # stopped early
+                self._move_window = (self._move_window[0], self.clock.now(), self._move_window[2])
             self._stepper = StepperState(**vars(s))
 
     def on_pwm(self, pin: int, duty: float) -> None:
@@ -169,11 +175,10 @@ class SimRig:
     def _flow(self, t: np.ndarray) -> np.ndarray:
         """Mean flow into the actuator (µL/s): the stepper's rate while it runs. The material
         feels the plunger's mean speed, not the 2 µL jumps of single steps."""
-        s = self._stepper
-        if self.stopcock != "pump" or not s.moving or s.speed <= 0:
+        t0, t1, rate = self._move_window
+        if self.stopcock != "pump":
             return np.zeros(t.size)
-        rate = np.sign(s.target - s.position) * s.speed * self._ul_per_step
-        return np.where((t >= s.t0) & (t < s.end_time()), rate, 0.0)
+        return np.where((t >= t0) & (t < t1), rate, 0.0)
 
     def _actuator_volume(self, t: np.ndarray) -> np.ndarray:
         if self.stopcock != "pump":

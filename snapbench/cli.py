@@ -197,5 +197,77 @@ def design_grid(n_max, n_min, workers, samples, seed, budget_s, out, plot):
         click.echo(f"{n:<3} {worst['alpha']:.4f} (h={worst['h']})   {partial or '-'}")
 
 
+@main.group()
+def sim() -> None:
+    """The simulated rig."""
+
+
+@sim.command("serve")
+@click.option("--pty", "use_pty", is_flag=True, required=True,
+              help="Serve the simulated Arduino on a pseudo-terminal.")
+@click.option("--actuator", default="pmax=13.29kPa pmin=4.28kPa", show_default=True,
+              help='Actuator on the pump circuit, e.g. "pmax=13.29kPa pmin=4.28kPa vup=520uL".')
+@click.option("--rig", "rig_file", type=click.Path(dir_okay=False),
+              help="Rig config TOML (pins, baud); default the built-in sim.")
+@click.option("--realtime", is_flag=True,
+              help="Run in real time (the only mode a client in another process can follow; "
+                   "accepted for explicitness).")
+def sim_serve(use_pty, actuator, rig_file, realtime):
+    """Start the simulated rig in real time with its Arduino on a pty.
+
+    Prints `PTY /dev/pts/N` on the first line, then serves until interrupted. Any Firmata
+    client (or snapbench's drivers in another process) can connect at the configured baud
+    (57600 by default): the board answers F9 and F0 79 F7, honours sampling and reporting,
+    and implements AccelStepperFirmata with move-complete reports.
+    """
+    from snapbench.instruments.config import ConfigError, load
+    from snapbench.mocks.physics import ActuatorModel, PhysicsError, synthetic_curve
+    from snapbench.mocks.rig import SimRig, parse_actuator_spec
+
+    try:
+        cfg = load(rig_file)
+        act = ActuatorModel(synthetic_curve(**parse_actuator_spec(actuator)))
+    except (ConfigError, PhysicsError) as e:
+        raise BadInput(str(e)) from None
+    rig = SimRig(cfg, actuator=act, virtual=False)
+    click.echo(f"PTY {rig.serial_port}")
+    click.echo(f"simulated {cfg.name} rig, {cfg.arduino.baud} baud, actuator p_max "
+               f"{act.curve.p_max:.2f} kPa, p_min {act.curve.p_min:.2f} kPa; Ctrl-C to stop",
+               err=True)
+    sys.stdout.flush()
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rig.close()
+
+
+@main.group()
+def rig() -> None:
+    """The bench: check the instruments of a rig config."""
+
+
+@rig.command("check")
+@click.option("--rig", "rig_file", type=click.Path(dir_okay=False),
+              help="Rig config TOML; default the built-in simulated rig.")
+def rig_check(rig_file):
+    """Connect every instrument and read each once: one line per instrument."""
+    from snapbench.instruments.config import ConfigError, load
+    from snapbench.instruments.rig import check
+
+    try:
+        cfg = load(rig_file)
+    except ConfigError as e:
+        raise BadInput(str(e)) from None
+    rows = check(cfg)
+    width = max(len(name) for name, _, _ in rows)
+    for name, ok, msg in rows:
+        click.echo(f"{name:<{width}}  {'OK  ' if ok else 'FAIL'}  {msg}")
+    if not all(ok for _, ok, _ in rows):
+        sys.exit(1)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -217,6 +217,7 @@ def test_fault_stuck_valve_detected():
         with pytest.raises(InstrumentError) as e:
             rig.verify_vented()
         assert e.value.instrument == "valve" and "stuck" in str(e.value)
+        assert rig.valve.setpoint_kpa == 0.0  # vent was commanded; the error tells the operator
 
 
 def test_fault_leak_detected():

@@ -1,0 +1,73 @@
+"""`snapbench sim serve --pty` in another process, driven by plain pyfirmata2; `rig check`."""
+
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from snapbench.instruments import firmata_codec as fc
+
+
+def test_rig_check_sim_reports_every_instrument():
+    p = subprocess.run([sys.executable, "-m", "snapbench.cli", "rig", "check"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    names = [line.split()[0] for line in p.stdout.splitlines()]
+    assert names == ["arduino", "pump", "transducer", "valve", "keys"]
+    assert all(" OK " in line for line in p.stdout.splitlines())
+
+
+def test_rig_check_bad_config_exit_2(tmp_path):
+    f = tmp_path / "rig.toml"
+    f.write_text("[arduino]\nbaud = 12345\n")
+    p = subprocess.run([sys.executable, "-m", "snapbench.cli", "rig", "check", "--rig", str(f)],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "arduino.baud = 12345" in p.stderr
+
+
+def test_rig_check_missing_port_fails_with_advice(tmp_path):
+    f = tmp_path / "rig.toml"
+    f.write_text('[arduino]\nport = "/dev/snapbench-missing"\nsetup_wait_s = 0.1\n')
+    p = subprocess.run([sys.executable, "-m", "snapbench.cli", "rig", "check", "--rig", str(f)],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 1
+    assert "arduino" in p.stdout and "FAIL" in p.stdout and "USB cable" in p.stdout
+
+
+def test_sim_serve_speaks_firmata_to_another_process():
+    import pyfirmata2
+
+    proc = subprocess.Popen([sys.executable, "-m", "snapbench.cli", "sim", "serve", "--pty",
+                             "--actuator", "pmax=13.29kPa pmin=4.28kPa"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline().split()
+        assert first[0] == "PTY" and os.path.exists(first[1])
+        pyfirmata2.pyfirmata2.BOARD_SETUP_WAIT_TIME = 0.3
+        board = pyfirmata2.Arduino(first[1])
+        done = threading.Event()
+        got = []
+
+        def on_stepper(*data):
+            got.append(list(data))
+            if data[0] == fc.STEPPER_MOVE_COMPLETE:
+                done.set()
+
+        board.add_cmd_handler(fc.ACCELSTEPPER, on_stepper)
+        board.samplingOn(5)
+        assert board.firmware == "ConfigurableFirmata"
+        board.send_sysex(fc.ACCELSTEPPER, fc.stepper_config(0, 2, 3))
+        board.send_sysex(fc.ACCELSTEPPER, fc.stepper_speed(0, 100.0))
+        t0 = time.monotonic()
+        board.send_sysex(fc.ACCELSTEPPER, fc.stepper_step(0, -25))
+        assert done.wait(5.0)
+        elapsed = time.monotonic() - t0
+        assert fc.decode_signed(got[-1][2:7]) == -25
+        assert 0.2 < elapsed < 2.0  # the move's simulated duration, 0.25 s, in real time
+        board.exit()
+    finally:
+        proc.terminate()
+        proc.wait(10)
