@@ -93,6 +93,7 @@ class SimArduino:
         self._closed = False
         self._pending: list[tuple[float, Callable[[], None]]] = []
         self._last_ports: dict[int, int] = {}
+        self._last_analog = float("-inf")
         self._thread = threading.Thread(target=self._serve, name="sim-arduino", daemon=True)
         self.log: list[fc.Message] = []  # every host message, for tests
         if getattr(self.clock, "virtual", False):
@@ -205,6 +206,13 @@ class SimArduino:
             self._on_time(self.clock.now())
 
     def _report_inputs(self, t: float) -> None:
+        st = self.state
+        if st.reported_analog and t - self._last_analog >= st.sampling_ms / 1000.0:
+            # analog pins are reported every sampling interval, as StandardFirmata does
+            self._last_analog = t
+            values = self.rig.analog_inputs(t) if hasattr(self.rig, "analog_inputs") else {}
+            for pin in sorted(st.reported_analog):
+                self.write(fc.analog_message(pin, int(values.get(pin, 0)) & 0x3FF))
         if not self.state.reported_ports:
             return
         keys = self.rig.key_inputs(t) if hasattr(self.rig, "key_inputs") else {}

@@ -31,6 +31,17 @@ class _Channels:
         return SimpleNamespace(physical_channel=physical_channel)
 
 
+class _AoChannels:
+    def __init__(self, task: "Task") -> None:
+        self._task = task
+
+    def add_ao_voltage_chan(self, physical_channel, name_to_assign_to_channel="", min_val=-10.0,
+                            max_val=10.0, units=constants.VoltageUnits.VOLTS, custom_scale_name=""):
+        self._task._ao = physical_channel
+        self._task._range = (float(min_val), float(max_val))
+        return SimpleNamespace(physical_channel=physical_channel)
+
+
 class _Timing:
     def __init__(self, task: "Task") -> None:
         self._task = task
@@ -48,6 +59,8 @@ class Task:
         self._rig = rig
         self.name = new_task_name or "sim-task"
         self.ai_channels = _Channels(self)
+        self.ao_channels = _AoChannels(self)
+        self._ao = None
         self.timing = _Timing(self)
         self.in_stream = SimpleNamespace(task=self)
         self._channel = None
@@ -67,6 +80,18 @@ class Task:
                 -200170, self.name)
         self._t0 = self._rig.clock.now()
         self._k = 0
+
+    def write(self, data, auto_start=True, timeout=10.0):
+        """Software-timed analog output of one value (V)."""
+        if self._ao is None:
+            raise errors.DaqError("No output channels in the task.", -200478, self.name)
+        lo, hi = self._range
+        v = float(data)
+        if not lo <= v <= hi:
+            raise errors.DaqError(f"Requested value {v} is outside [{lo}, {hi}] V.", -200077,
+                                  self.name)
+        self._rig.on_ao(self._ao, v)
+        return 1
 
     def stop(self) -> None:
         self._t0 = None

@@ -100,7 +100,7 @@ class SimRig:
         self.air_ul = air_ul
         self.line = SupplyLine(max_kpa=self.config.valve.full_scale_kpa)
         self.stopcock = "pump"  # "pump": syringe to actuator; "reservoir"; "valve"
-        self.daq_channels = {self.config.transducer.channel}
+        self.daq_channels = {self.config.transducer.channel, self.config.valve.channel}
         self.daqmx = SimDaqmx(self)
         self._rng = np.random.default_rng(self.noise.seed)
         self._lock = threading.RLock()
@@ -136,10 +136,24 @@ class SimRig:
     def on_pwm(self, pin: int, duty: float) -> None:
         v = self.config.valve
         if v.output == "pwm" and pin == v.pin:
-            self._advance_line(self.clock.now())
-            stuck = self.faults.valve_stuck_at is not None and self.clock.now() >= self.faults.valve_stuck_at
-            if not stuck:
-                self.line.setpoint = duty * v.full_scale_kpa
+            self._set_valve(duty)
+
+    def _set_valve(self, fraction: float) -> None:
+        """Valve reference as a fraction of full scale."""
+        self._advance_line(self.clock.now())
+        stuck = (self.faults.valve_stuck_at is not None
+                 and self.clock.now() >= self.faults.valve_stuck_at)
+        if not stuck:
+            self.line.setpoint = fraction * self.config.valve.full_scale_kpa
+
+    def on_ao(self, channel: str, volts: float) -> None:
+        v = self.config.valve
+        if v.output == "daq" and channel == v.channel:
+            self._set_valve(volts / 10.0)
+
+    def analog_inputs(self, t: float) -> dict[int, int]:
+        """10-bit readings of the Arduino's analog pins (nothing is wired to them: 0)."""
+        return {}
 
     def key_inputs(self, t: float) -> dict[int, bool]:
         self._advance_line(t)

@@ -276,3 +276,43 @@ def test_bad_rig_config_errors_name_key_value_and_form(tmp_path):
     cfg = builtin_sim()
     assert cfg.pump.ul_per_step == pytest.approx(2.0833, abs=1e-4)
     assert replace(cfg.pump, microsteps=1).ul_per_step == pytest.approx(4.1667, abs=1e-4)
+
+
+def test_valve_through_a_daq_analog_output():
+    cfg = builtin_sim()
+    cfg = replace(cfg, valve=replace(cfg.valve, output="daq"))
+    with open_rig(cfg) as rig:
+        rig.valve.set_kpa(40.0)
+        rig.clock.sleep(0.5)
+        assert rig.sim.line.setpoint == pytest.approx(40.0, abs=1e-9)
+        rig.valve.vent()
+        assert rig.sim.line.setpoint == 0.0
+
+
+def test_slew_limited_valve_ramps_in_clock_time():
+    cfg = builtin_sim()
+    cfg = replace(cfg, valve=replace(cfg.valve, slew_kpa_s=20.0))
+    with open_rig(cfg) as rig:
+        t0 = rig.clock.now()
+        rig.valve.set_kpa(30.0)
+        assert rig.clock.now() - t0 == pytest.approx(1.5, abs=0.02)
+
+
+def test_missing_move_complete_times_out_safely():
+    with rig_with() as rig:
+        prime(rig)
+        rig.sim.arduino._complete = lambda *a: None  # the report never comes
+        with pytest.raises(InstrumentError, match="no move-complete report"):
+            rig.stroke(50.0, 50.0)
+        assert not rig.pump.moving
+
+
+def test_analog_reporting_at_the_sampling_interval():
+    with rig_with() as rig:
+        seen = []
+        pin = rig.link.board.get_pin("a:0:i")
+        pin.register_callback(seen.append)
+        for _ in range(20):
+            rig.clock.sleep(0.005)
+        rig.link.sync()
+        assert len(seen) >= 10 and all(v == 0.0 for v in seen)
