@@ -80,17 +80,17 @@ class Rig:
         with self.guarded():
             v0 = self.pump.dispensed_ul - self.volume_origin_ul
             move = self.pump.start(volume_ul, rate_ul_s)
-            times = move.step_times()
+            # each step's pressure is averaged over the dwell that follows it, at its volume
+            starts = move.step_times()
+            period = 1.0 / move.steps_per_s
             vols = move.volumes_ul(v0)
-            prev = move.t_start
             peak = 0.0
             low_run = 0
-            for k, (t, v) in enumerate(zip(times, vols)):
+            for t, v in zip(starts, vols):
                 if not self.link.alive():
                     raise InstrumentError("pump", f"the serial link was lost during a stroke, "
                                           f"at {v:.0f} µL", "the USB cable and the board's power")
-                r = self.transducer.average(prev, t, mains_reject=mains_reject)
-                prev = t
+                r = self.transducer.average(t, t + period, mains_reject=mains_reject)
                 s = StepSample(float(t), float(v), r.mean_kpa, r.std_kpa, r.count,
                                1 if move.steps > 0 else -1)
                 out.append(s)

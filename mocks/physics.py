@@ -191,12 +191,13 @@ def synthetic_curve(
     p_dn_target = p_min + 0.5 * (retracted(v_down) - p_min)
     p_after_up = p_min + 0.45 * (p_up - p_min)
     k_hi = (p_after_up - p_min) / (v_up - v_pmin) ** 2
-    slope_up = 2 * k_hi * (v_up - v_pmin)
+    # beyond the inflation snap the everted shell stiffens slowly (Fig. 2A): it is back at
+    # p_max some 180 µL later, which is the isobaric end point of the snap
+    slope_up = 0.03 * p_max / 13.29
 
     def extended(v):
         lo = p_min + (p_dn_target - p_min) * ((v_pmin - v) / (v_pmin - v_down)) ** 2
         mid = p_min + k_hi * (v - v_pmin) ** 2
-        # beyond the inflation snap the extended shell stiffens only linearly
         hi = p_after_up + slope_up * (v - v_up)
         return np.where(v < v_pmin, lo, np.where(v < v_up, mid, hi))
 
@@ -241,7 +242,7 @@ class ActuatorModel:
     name: str = "A"
     mullins: float = 0.06
     mullins_cycles: float = 1.5
-    viscous_kpa_s_per_ul: float = 0.002
+    viscous_kpa_s_per_ul: float = 0.0003
     load_n: float = 0.0
     drift_per_cycle: float = 0.0
     burst_kpa: float | None = None
@@ -268,9 +269,7 @@ class ActuatorModel:
         last = self.curve.n_branches - 1
         if last > 0:
             seq = np.concatenate([[self.branch], br])
-            ups = np.flatnonzero((seq[1:] == last) & (seq[:-1] != last))
-            downs = np.flatnonzero((seq[1:] == 0) & (seq[:-1] != 0))
-            self.cycles += int(downs.size if ups.size >= downs.size else ups.size)
+            self.cycles += int(np.count_nonzero((seq[1:] == 0) & (seq[:-1] != 0)))
         self.branch = int(br[-1]) if br.size else self.branch
         if self.burst_kpa is not None and np.any(p > self.burst_kpa):
             k = int(np.argmax(p > self.burst_kpa))

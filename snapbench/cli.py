@@ -269,5 +269,130 @@ def rig_check(rig_file):
         sys.exit(1)
 
 
+@main.group()
+def run() -> None:
+    """Run a protocol on a rig (the simulated one by default)."""
+
+
+def _actuator_option(spec: str | None):
+    from snapbench.mocks.physics import ActuatorModel, PhysicsError, synthetic_curve
+    from snapbench.mocks.rig import parse_actuator_spec
+
+    try:
+        kw = parse_actuator_spec(spec or "pmax=13.29kPa pmin=4.28kPa")
+        return ActuatorModel(synthetic_curve(**kw)), kw
+    except PhysicsError as e:
+        raise BadInput(str(e)) from None
+
+
+@run.command("pv")
+@click.option("--rig", "rig_file", default="sim", show_default=True,
+              help="Rig config TOML, or 'sim' for the built-in simulated rig.")
+@click.option("--sim-actuator", default=None,
+              help='Simulated actuator, e.g. "pmax=13.29kPa pmin=4.28kPa" (sim rig only).')
+@click.option("--out", type=click.Path(dir_okay=False), help="Run file (.h5) to write.")
+@click.option("--resume", "resume_file", type=click.Path(dir_okay=False),
+              help="Resume a crashed run from its last checkpoint.")
+@click.option("--cycles", default=5, show_default=True, type=click.IntRange(1, 10_000))
+@click.option("--rate", "rate_ul_s", default=50.0, show_default=True, type=float,
+              help="Flow rate, µL/s (16-90 on the paper's rig).")
+@click.option("--volume", "volume_ul", default=800.0, show_default=True, type=float,
+              help="Measurement stroke, µL (preconditioning goes 50 % beyond).")
+@click.option("--yes", is_flag=True, help="Confirm every operator prompt.")
+@click.option("--answers", "answers_file", type=click.Path(exists=True, dir_okay=False),
+              help="Scripted prompt answers (JSON or TOML: key = answer).")
+@click.option("--notes", default="", help="Operator notes stored in the run file.")
+@click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON.")
+def run_pv_cmd(rig_file, sim_actuator, out, resume_file, cycles, rate_ul_s, volume_ul, yes,
+               answers_file, notes, as_json):
+    """PV characterisation (S3.2): prime, zero, precondition, then N cycles step by step.
+
+    Writes one HDF5 run file (docs/run-format.md), prints the thresholds with their spread,
+    and the command to reanalyse the file. Ctrl-C pauses at the next checkpoint, twice aborts.
+    """
+    from snapbench.instruments.base import InstrumentError
+    from snapbench.instruments.config import ConfigError, load
+    from snapbench.protocols.engine import Aborted, Answers
+    from snapbench.protocols.pv import PVParams
+    from snapbench.protocols.runfile import RunFileError
+    from snapbench.protocols.runner import run_pv
+
+    if bool(out) == bool(resume_file):
+        raise BadInput("give --out RUN.h5 for a new run or --resume RUN.h5, not both or neither")
+    try:
+        cfg = load(rig_file)
+    except ConfigError as e:
+        raise BadInput(str(e)) from None
+    sim_options = None
+    meta = {}
+    if cfg.simulated:
+        act, kw = _actuator_option(sim_actuator)
+        sim_options = {"actuator": act}
+        meta = {"id": "sim", "simulated": kw}
+    elif sim_actuator:
+        raise BadInput("--sim-actuator applies to the simulated rig only (--rig sim)")
+    answers = Answers.from_file(answers_file) if answers_file else Answers(yes=yes, ask=input)
+    params = PVParams(volume_ul=volume_ul, rate_ul_s=rate_ul_s, cycles=cycles)
+    try:
+        params.check()
+    except ValueError as e:
+        raise BadInput(str(e)) from None
+    try:
+        outcome = run_pv(resume_file or out, cfg, params, answers=answers, sim_options=sim_options,
+                         actuator_meta=meta, notes=notes, resume=bool(resume_file))
+    except (RunFileError, Aborted) as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(EXIT_BAD_INPUT if isinstance(e, RunFileError) else EXIT_NO_SOLUTION)
+    except InstrumentError as e:
+        click.echo(f"fault: {e} (rig left safe; data so far kept in the run file)", err=True)
+        sys.exit(EXIT_NO_SOLUTION)
+    _print_analysis(outcome.analysis, as_json, outcome.path)
+
+
+def _print_analysis(res: dict | None, as_json: bool, path) -> None:
+    if res is None:
+        click.echo(f"run ended without analysis: {path}")
+        return
+    if as_json:
+        click.echo(json.dumps({k: v for k, v in res.items() if k != "curve"}))
+        return
+    iso = res["isochoric"]
+
+    def fmt(x, unit, nd=2):
+        return "n/a" if x is None else f"{x:.{nd}f} {unit}"
+
+    click.echo(f"p_max = {fmt(res['p_max_kpa'], 'kPa', 3)} ± {fmt(res['p_max_std_kpa'], 'kPa', 3)}"
+               f"   p_min = {fmt(res['p_min_kpa'], 'kPa', 3)} ± {fmt(res['p_min_std_kpa'], 'kPa', 3)}"
+               f"   ({len(res['cycles'])} cycles)")
+    click.echo(f"ΔV at p_max = {fmt(res['dv_pmax_ul'], 'µL', 1)}   ΔV at p_min = "
+               f"{fmt(res['dv_pmin_ul'], 'µL', 1)}")
+    click.echo(f"isochoric: ▶ {fmt(iso['v_inflation_ul'], 'µL', 1)} (Δp "
+               f"{fmt(iso['dp_inflation_kpa'], 'kPa')}), ◀ {fmt(iso['v_deflation_ul'], 'µL', 1)} "
+               f"(Δp {fmt(iso['dp_deflation_kpa'], 'kPa')})")
+    click.echo(f"run file: {path}")
+    click.echo(f"reanalyse: snapbench analyze {path} --json")
+
+
+@main.command("analyze")
+@click.argument("path", type=click.Path(dir_okay=False))
+@click.option("--events", is_flag=True, help="Add every snap event of every stroke.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def analyze_cmd(path, events, as_json):
+    """Thresholds of a run file (.h5), a CSV or a simulation JSON (S5), in kPa and µL."""
+    from snapbench.analysis.importers import ImportError_, load_record
+    from snapbench.analysis.thresholds import AnalysisError, analyze
+    from snapbench.protocols.runfile import RunFileError
+
+    try:
+        rec = load_record(path)
+        res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events)
+    except (ImportError_, AnalysisError, RunFileError) as e:
+        raise BadInput(str(e)) from None
+    if as_json:
+        click.echo(json.dumps(res))
+    else:
+        _print_analysis(res, False, path)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

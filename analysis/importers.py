@@ -1,0 +1,149 @@
+"""Readers for PV records: run files, CSV with units in the header, simulation JSON.
+
+Everything comes out in kPa, µL and s: ``{"volume_ul", "p_kpa", "t_s"?, ...}``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+
+class ImportError_(ValueError):
+    """A file that cannot be read as a PV record (bad columns, units, values)."""
+
+
+PRESSURE_UNITS = {"kpa": 1.0, "pa": 1e-3, "mpa": 1e3, "bar": 100.0, "mbar": 0.1, "psi": 6.894757,
+                  "hpa": 0.1}
+VOLUME_UNITS = {"ul": 1.0, "µl": 1.0, "mm3": 1.0, "ml": 1000.0, "cm3": 1000.0, "l": 1e6, "m3": 1e9,
+                "nl": 1e-3}
+TIME_UNITS = {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0}
+
+
+def _column(name: str) -> tuple[str | None, str | None]:
+    """(quantity, unit) from a header such as 'Volume [mL]' or 'pressure_kpa'."""
+    n = name.strip().lower()
+    m = re.match(r"^(.*?)\s*[\[(]\s*([^\])]+)\s*[\])]\s*$", n)
+    if m:
+        base, unit = m.group(1).strip(), m.group(2).strip().replace(" ", "")
+    else:
+        parts = re.split(r"[_\s]+", n)
+        base, unit = parts[0], (parts[-1] if len(parts) > 1 else None)
+    if base.startswith("vol") or base in ("v", "cvol"):
+        q = "volume"
+    elif base.startswith("press") or base in ("p", "pcav"):
+        q = "pressure"
+    elif base.startswith("time") or base == "t":
+        q = "time"
+    else:
+        q = None
+    return q, unit
+
+
+def read_csv(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ImportError_(f"{path}: cannot read ({e})") from None
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise ImportError_(f"{path}: the file is empty")
+    header = lines[0].lstrip("#").strip()
+    cols = next(csv.reader([header]))
+    found: dict[str, tuple[int, float]] = {}
+    for i, c in enumerate(cols):
+        q, unit = _column(c)
+        if q is None:
+            continue
+        table = {"volume": VOLUME_UNITS, "pressure": PRESSURE_UNITS, "time": TIME_UNITS}[q]
+        if unit is None:
+            raise ImportError_(f"{path}: column {c!r} has no unit; write e.g. "
+                               f"'{q} [{next(iter(table))}]' or '{q}_{next(iter(table))}'")
+        if unit not in table:
+            raise ImportError_(f"{path}: column {c!r}: unknown unit {unit!r}; known: "
+                               f"{', '.join(table)}")
+        found[q] = (i, table[unit])
+    for q in ("volume", "pressure"):
+        if q not in found:
+            raise ImportError_(f"{path}: no {q} column in the header {header!r}; expected e.g. "
+                               "'# Volume [mL],Pressure [Bar]' or 'volume_ul,pressure_kpa,time_s'")
+    rows = list(csv.reader(lines[1:]))
+    if not rows:
+        raise ImportError_(f"{path}: header only, no data rows")
+    out = {}
+    for q, (i, scale) in found.items():
+        vals = []
+        for r in rows:
+            try:
+                vals.append(float(r[i]) if i < len(r) and r[i].strip() else np.nan)
+            except ValueError:
+                vals.append(np.nan)
+        out[q] = np.asarray(vals) * scale
+    ok = np.isfinite(out["volume"]) & np.isfinite(out["pressure"])
+    if ok.sum() < 5:
+        raise ImportError_(f"{path}: only {int(ok.sum())} rows with numeric volume and pressure")
+    rec = {"volume_ul": out["volume"], "p_kpa": out["pressure"]}
+    if "time" in out:
+        rec["t_s"] = out["time"]
+    return rec
+
+
+def read_simulation_json(path: str | Path) -> dict:
+    """The shape the authors' Abaqus scripts write: ``{"params", "p": {"infl", "defl"},
+    "v": {...}, "t": {...}}`` with optional ``"d"``/``"U2"``, ``"ALLIE"``, ``"ALLVD"``.
+
+    Units: ``params.units`` may give ``{"p": "MPa", "v": "mm3"}``; the default is kPa and µL.
+    """
+    path = Path(path)
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ImportError_(f"{path}: not readable JSON ({e})") from None
+    if not isinstance(d, dict) or "p" not in d or "v" not in d:
+        raise ImportError_(f"{path}: expected keys 'p' and 'v' with 'infl' and 'defl' lists")
+    units = (d.get("params") or {}).get("units", {})
+    ps = PRESSURE_UNITS.get(str(units.get("p", "kpa")).lower())
+    vs = VOLUME_UNITS.get(str(units.get("v", "ul")).lower())
+    if ps is None or vs is None:
+        raise ImportError_(f"{path}: unknown units {units}")
+    out = {}
+    for key, name, scale in (("p", "p_kpa", ps), ("v", "volume_ul", vs), ("t", "t_s", 1.0),
+                             ("d", "y", 1.0), ("U2", "y", 1.0), ("ALLIE", "allie", 1.0),
+                             ("ALLVD", "allvd", 1.0)):
+        if key not in d:
+            continue
+        part = d[key]
+        if not isinstance(part, dict) or "infl" not in part or "defl" not in part:
+            raise ImportError_(f"{path}: '{key}' needs 'infl' and 'defl' lists")
+        arr = np.concatenate([np.asarray(part["infl"], float), np.asarray(part["defl"], float)])
+        out[name] = arr * scale
+    if out["p_kpa"].size != out["volume_ul"].size or out["p_kpa"].size < 5:
+        raise ImportError_(f"{path}: 'p' and 'v' must have the same (>= 5) number of points")
+    out["params"] = d.get("params", {})
+    return out
+
+
+def load_record(path: str | Path) -> dict:
+    """Any supported file -> record in kPa / µL / s."""
+    path = Path(path)
+    if not path.exists():
+        raise ImportError_(f"{path}: no such file")
+    suffix = path.suffix.lower()
+    if suffix in (".h5", ".hdf5"):
+        from snapbench.protocols.runfile import read
+
+        run = read(path)
+        m = run.measurement()
+        if m["t_s"].size < 5:
+            raise ImportError_(f"{path}: only {m['t_s'].size} measurement steps in the run")
+        return {"volume_ul": m["volume_ul"], "p_kpa": m["p_kpa"], "t_s": m["t_s"]}
+    if suffix == ".csv" or suffix == ".txt":
+        return read_csv(path)
+    if suffix == ".json":
+        return read_simulation_json(path)
+    raise ImportError_(f"{path}: unknown file type {suffix!r}; use .h5, .csv or .json")

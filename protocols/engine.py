@@ -1,0 +1,302 @@
+"""The protocol engine: plans are generators of messages, run by one engine.
+
+A plan yields messages (:class:`Stroke`, :class:`Prompt`, :class:`Checkpoint`, ...) and receives
+each one's result. The engine owns what every protocol needs and none should re-implement:
+
+* **safety**: a pressure ceiling and floor checked on every step (the rig is vented and the pump
+  stopped on a violation), syringe travel (the pump driver's limits), and the safe state on any
+  error, abort or crash;
+* **pause and abort**: the first Ctrl-C pauses at the next checkpoint, a second aborts safely;
+* **checkpoints**: the plan's state is stored in the run file so a crashed run resumes;
+* **operator prompts**: answered interactively, by ``--yes``, or from an answer file; on the
+  simulated rig a prompt's physical action (turning the stopcock) is performed by the simulated
+  operator;
+* **one event stream** to sinks: the run-file writer, console progress, the live-plot hook.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+from dataclasses import dataclass, field
+from typing import Any, Callable, Generator, Iterable
+
+import numpy as np
+
+from snapbench.instruments.base import InstrumentError
+
+from .runfile import RunWriter
+
+
+# --- messages --------------------------------------------------------------------------------
+
+
+@dataclass
+class Stroke:
+    """Move ``volume_ul`` (+ in, - out) at ``rate_ul_s``, measuring every step; returns the
+    list of StepSample."""
+
+    volume_ul: float
+    rate_ul_s: float
+    cycle: int = 0
+    stroke: int = 0
+    phase: int = 0  # 0 measurement, 1 preconditioning
+
+
+@dataclass
+class Draw:
+    """Fill the syringe from the reservoir (no samples recorded)."""
+
+    volume_ul: float
+    rate_ul_s: float
+
+
+@dataclass
+class Wait:
+    seconds: float
+
+
+@dataclass
+class Zero:
+    """Zero-offset calibration of the transducer; returns the offset (V)."""
+
+    seconds: float = 1.0
+
+
+@dataclass
+class MarkVolumeZero:
+    """The actuator volume is zero from here on."""
+
+
+@dataclass
+class Prompt:
+    """Ask the operator. ``action`` is what the simulated operator does, e.g. ("stopcock",
+    "reservoir"). Returns the answer (True for a confirmation)."""
+
+    key: str
+    text: str
+    action: tuple | None = None
+
+
+@dataclass
+class Checkpoint:
+    state: dict
+
+
+@dataclass
+class Note:
+    """An event for the stream and the run file (e.g. the sync signal of a stroke)."""
+
+    kind: str
+    data: dict = field(default_factory=dict)
+
+
+Plan = Generator[Any, Any, None]
+
+
+class Aborted(Exception):
+    pass
+
+
+@dataclass
+class Limits:
+    p_ceiling_kpa: float = 60.0
+    p_floor_kpa: float = -30.0
+
+
+class Answers:
+    """Prompt answers: interactive, all-yes, or scripted from a JSON/TOML file of key -> answer."""
+
+    def __init__(self, *, yes: bool = False, script: dict | None = None,
+                 ask: Callable[[str], str] | None = None) -> None:
+        self.yes = yes
+        self.script = dict(script or {})
+        self.ask = ask
+
+    @classmethod
+    def from_file(cls, path: str) -> "Answers":
+        import tomllib
+
+        text = open(path).read()
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError:
+            data = tomllib.loads(text)
+        if not isinstance(data, dict):
+            raise ValueError(f"answer file {path}: expected a table of prompt key = answer")
+        return cls(script=data)
+
+    def answer(self, p: Prompt):
+        if p.key in self.script:
+            return self.script[p.key]
+        if self.yes:
+            return True
+        if self.ask is None or not sys.stdin or not sys.stdin.isatty():
+            raise Aborted(f"prompt {p.key!r} needs an answer: run interactively, pass --yes, or "
+                          "give an answer file")
+        reply = self.ask(f"{p.text} [Enter to continue, 'abort' to stop] ")
+        if reply.strip().lower() in ("abort", "a", "q", "quit", "no", "n"):
+            raise Aborted(f"operator declined {p.key!r}")
+        return True
+
+
+class Engine:
+    """Runs a plan on a rig, streaming events to sinks and samples to the run writer."""
+
+    def __init__(self, rig, writer: RunWriter | None, *, answers: Answers, limits: Limits,
+                 sinks: Iterable[Callable[[dict], None]] = (),
+                 complete_status: str = "complete") -> None:
+        self.complete_status = complete_status
+        self.rig = rig
+        self.writer = writer
+        self.answers = answers
+        self.limits = limits
+        self.sinks = list(sinks)
+        self.pause_requested = False
+        self._interrupts = 0
+
+    # --- events ------------------------------------------------------------------------------
+
+    def emit(self, event: dict) -> None:
+        for sink in self.sinks:
+            sink(event)
+        if self.writer is not None and event["type"] not in ("sample",):
+            data = {k: v for k, v in event.items() if k not in ("type", "t_s")}
+            self.writer.event(event.get("t_s", self.rig.clock.now()), event["type"], **data)
+
+    # --- Ctrl-C ------------------------------------------------------------------------------
+
+    def _on_sigint(self, signum, frame):
+        self._interrupts += 1
+        if self._interrupts == 1:
+            self.pause_requested = True
+            print("\npausing at the next checkpoint (Ctrl-C again to abort safely)",
+                  file=sys.stderr)
+        else:
+            raise KeyboardInterrupt
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def run(self, plan: Plan) -> str:
+        """Run to the end; returns the final status (``complete_status`` or "aborted")."""
+        old = None
+        try:
+            old = signal.signal(signal.SIGINT, self._on_sigint)
+        except ValueError:  # not the main thread
+            old = None
+        status = "aborted"
+        try:
+            with self.rig.guarded():
+                result = None
+                while True:
+                    try:
+                        msg = plan.send(result)
+                    except StopIteration:
+                        break
+                    result = self._do(msg)
+            status = self.complete_status
+        except KeyboardInterrupt:
+            self.emit({"type": "abort", "t_s": self.rig.clock.now(), "reason": "operator Ctrl-C"})
+            raise
+        except Aborted as e:
+            self.emit({"type": "abort", "t_s": self.rig.clock.now(), "reason": str(e)})
+            raise
+        except InstrumentError as e:
+            self.emit({"type": "fault", "t_s": self.rig.clock.now(), "instrument": e.instrument,
+                       "what": e.what, "check": e.check})
+            raise
+        finally:
+            self.rig.safe()
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+            if self.writer is not None:
+                self.writer.close(status)
+        return status
+
+    def _do(self, msg):
+        rig = self.rig
+        now = rig.clock.now
+        if isinstance(msg, Stroke):
+            self.emit({"type": "stroke_start", "t_s": now(), "cycle": msg.cycle,
+                       "stroke": msg.stroke, "volume_ul": msg.volume_ul, "phase": msg.phase})
+            direction = 1 if msg.volume_ul > 0 else -1
+
+            def sink(s):
+                if s.p_kpa < self.limits.p_floor_kpa:
+                    raise InstrumentError("rig", f"pressure {s.p_kpa:.1f} kPa below the floor "
+                                          f"{self.limits.p_floor_kpa:g} kPa",
+                                          "the tubing for a collapse or a closed stopcock")
+                if self.writer is not None:
+                    self.writer.append({
+                        "t_s": [s.t_s], "volume_ul": [s.volume_ul], "p_kpa": [s.p_kpa],
+                        "p_std_kpa": [s.p_std_kpa], "count": [s.count], "cycle": [msg.cycle],
+                        "stroke": [msg.stroke], "direction": [direction], "phase": [msg.phase]})
+                ev = {"type": "sample", "t_s": s.t_s, "volume_ul": s.volume_ul,
+                      "p_kpa": s.p_kpa, "cycle": msg.cycle, "phase": msg.phase}
+                for f in self.sinks:
+                    f(ev)
+
+            samples = rig.stroke(msg.volume_ul, msg.rate_ul_s, sink,
+                                 p_ceiling_kpa=self.limits.p_ceiling_kpa)
+            self.emit({"type": "stroke_end", "t_s": now(), "cycle": msg.cycle,
+                       "stroke": msg.stroke, "steps": len(samples)})
+            return samples
+        if isinstance(msg, Draw):
+            rig.pump.draw(msg.volume_ul, msg.rate_ul_s)
+            self.emit({"type": "draw", "t_s": now(), "volume_ul": msg.volume_ul})
+            return None
+        if isinstance(msg, Wait):
+            rig.clock.sleep(msg.seconds)
+            return None
+        if isinstance(msg, Zero):
+            offset = rig.transducer.zero(msg.seconds)
+            self.emit({"type": "zero", "t_s": now(), "offset_v": offset})
+            return offset
+        if isinstance(msg, MarkVolumeZero):
+            rig.mark_volume_zero()
+            return None
+        if isinstance(msg, Prompt):
+            self.emit({"type": "prompt", "t_s": now(), "key": msg.key, "text": msg.text})
+            answer = self.answers.answer(msg)
+            if msg.action is not None and rig.sim is not None:
+                _simulated_operator(rig.sim, msg.action)
+            self.emit({"type": "answer", "t_s": now(), "key": msg.key, "answer": answer})
+            return answer
+        if isinstance(msg, Checkpoint):
+            if self.writer is not None:
+                self.writer.checkpoint(msg.state)
+            self.emit({"type": "checkpoint", "t_s": now(), **msg.state})
+            if self.pause_requested:
+                self._pause()
+            return None
+        if isinstance(msg, Note):
+            self.emit({"type": msg.kind, "t_s": now(), **msg.data})
+            return None
+        raise TypeError(f"unknown plan message {msg!r}")
+
+    def _pause(self) -> None:
+        self.rig.safe()
+        self.emit({"type": "pause", "t_s": self.rig.clock.now()})
+        if self.answers.yes or not sys.stdin or not sys.stdin.isatty():
+            raise Aborted("paused without an operator to resume: stopped at the checkpoint")
+        input("paused at a checkpoint: Enter resumes, Ctrl-C aborts ")
+        self.pause_requested = False
+        self._interrupts = 0
+        self.emit({"type": "resume", "t_s": self.rig.clock.now()})
+
+
+def _simulated_operator(sim, action: tuple) -> None:
+    kind, value = action
+    if kind == "stopcock":
+        sim.set_stopcock(value)
+
+
+def curve_change(a: list, b: list) -> float:
+    """RMS pressure difference (kPa) between two strokes over their common steps."""
+    n = min(len(a), len(b))
+    if n == 0:
+        return float("inf")
+    pa = np.array([s.p_kpa for s in a[:n]])
+    pb = np.array([s.p_kpa for s in b[:n]])
+    return float(np.sqrt(np.mean((pa - pb) ** 2)))
