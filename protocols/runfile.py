@@ -8,9 +8,10 @@ Schema (documented for third parties in docs/run-format.md):
   material), ``software`` ("snapbench X.Y.Z"), ``notes``, ``start_time`` (ISO 8601 UTC).
 * ``status`` (scalar, 16 bytes): running, complete, aborted, crashed or resumed.
 * ``end_time`` (scalar, 32 bytes), ``checkpoint`` (scalar, 4096 bytes JSON).
-* ``samples/`` one row per pump step, 1-D datasets of equal length: ``t_s`` f8, ``volume_ul`` f8,
-  ``p_kpa`` f8, ``p_std_kpa`` f8, ``count`` i4, ``cycle`` i4, ``stroke`` i4, ``direction`` i1
-  (+1 loading, -1 unloading), ``phase`` i1 (0 measurement, 1 preconditioning).
+* ``samples``: one row per pump step, a 1-D compound dataset with fields ``t_s`` f8,
+  ``volume_ul`` f8, ``p_kpa`` f8, ``p_std_kpa`` f8, ``count`` i4, ``cycle`` i4, ``stroke`` i4,
+  ``direction`` i1 (+1 loading, -1 unloading), ``phase`` i1 (0 measurement, 1 preconditioning).
+  One dataset keeps the per-step append to one resize and one flush.
 * ``events/`` ``t_s`` f8, ``kind`` S16, ``data`` S512 (JSON).
 * ``analysis`` group, written after acquisition (attribute ``result``, JSON).
 
@@ -41,6 +42,7 @@ SAMPLE_FIELDS = {
     "t_s": "f8", "volume_ul": "f8", "p_kpa": "f8", "p_std_kpa": "f8", "count": "i4",
     "cycle": "i4", "stroke": "i4", "direction": "i1", "phase": "i1",
 }
+SAMPLE_DTYPE = np.dtype([(k, v) for k, v in SAMPLE_FIELDS.items()])
 EVENT_FIELDS = {"t_s": "f8", "kind": "S16", "data": "S512"}
 STATUSES = ("running", "complete", "aborted", "crashed", "resumed")
 CHUNK = 1024
@@ -78,13 +80,13 @@ class RunWriter:
         self.f.create_dataset("status", data=np.bytes_(status.encode()), dtype="S16")
         self.f.create_dataset("end_time", data=np.bytes_(b""), dtype="S32")
         self.f.create_dataset("checkpoint", data=np.bytes_(b"{}"), dtype="S4096")
-        g = self.f.create_group("samples")
-        for name, dt in SAMPLE_FIELDS.items():
-            g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(CHUNK,))
+        self.f.create_dataset("samples", shape=(0,), maxshape=(None,), dtype=SAMPLE_DTYPE,
+                              chunks=(CHUNK,))
         e = self.f.create_group("events")
         for name, dt in EVENT_FIELDS.items():
             e.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(64,))
         self.f.swmr_mode = True
+        self._samples = self.f["samples"]
         self.n = 0
         self.n_events = 0
         self.closed = False
@@ -94,11 +96,15 @@ class RunWriter:
         k = len(next(iter(rows.values())))
         if k == 0:
             return
-        g = self.f["samples"]
+        block = np.empty(k, SAMPLE_DTYPE)
         for name in SAMPLE_FIELDS:
-            ds = g[name]
-            ds.resize((self.n + k,))
-            ds[self.n:] = np.asarray(rows[name])
+            block[name] = np.asarray(rows[name])
+        ds = self._samples
+        ds.resize((self.n + k,))
+        # the low-level write: h5py's slicing costs more than the disk on a per-step append
+        fspace = ds.id.get_space()
+        fspace.select_hyperslab((self.n,), (k,))
+        ds.id.write(h5py.h5s.create_simple((k,)), fspace, block)
         self.n += k
         self.f.flush()
 
@@ -181,11 +187,11 @@ def read(path: str | Path, *, swmr: bool = True) -> Run:
             raise RunFileError(f"{path}: not a snapbench run file (format attribute missing)")
         attrs = {k: (_decode(v) if isinstance(v, (bytes, str)) else v.item()
                      if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-        for name in ("samples", "events"):
-            for ds in f[name].values():
-                ds.refresh()
-        n = min(f["samples"][k].shape[0] for k in SAMPLE_FIELDS)
-        samples = {k: f["samples"][k][:n] for k in SAMPLE_FIELDS}
+        f["samples"].refresh()
+        for ds in f["events"].values():
+            ds.refresh()
+        table = f["samples"][:]
+        samples = {k: table[k] for k in SAMPLE_FIELDS}
         ne = min(f["events"][k].shape[0] for k in EVENT_FIELDS)
         events = [{"t_s": float(t), "kind": _decode(k), "data": json.loads(_decode(d))}
                   for t, k, d in zip(f["events"]["t_s"][:ne], f["events"]["kind"][:ne],
@@ -224,9 +230,10 @@ def recover(path: str | Path, *, status: str = "crashed") -> Path:
         f.create_dataset("end_time", data=np.bytes_(run.end_time.encode()), dtype="S32")
         f.create_dataset("checkpoint", data=np.bytes_(json.dumps(run.checkpoint).encode()),
                          dtype="S4096")
-        g = f.create_group("samples")
-        for k, dt in SAMPLE_FIELDS.items():
-            g.create_dataset(k, data=run.samples[k].astype(dt), maxshape=(None,), chunks=(CHUNK,))
+        table = np.empty(run.samples["t_s"].size, SAMPLE_DTYPE)
+        for k in SAMPLE_FIELDS:
+            table[k] = run.samples[k]
+        f.create_dataset("samples", data=table, maxshape=(None,), chunks=(CHUNK,))
         e = f.create_group("events")
         e.create_dataset("t_s", data=np.array([x["t_s"] for x in run.events], "f8"),
                          maxshape=(None,), chunks=(64,))
@@ -237,6 +244,30 @@ def recover(path: str | Path, *, status: str = "crashed") -> Path:
                          maxshape=(None,), chunks=(64,))
     os.replace(tmp, path)
     return path
+
+
+def import_record(path: str | Path, rec: dict, *, source: str) -> Path:
+    """Write an imported record (kPa, µL, s) as a complete run file, strokes numbered by the
+    direction the volume runs."""
+    from snapbench.analysis.thresholds import clean, split_strokes
+
+    v, p, t = clean(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"))
+    if t is None:
+        t = np.arange(v.size, dtype=float)
+    stroke = np.zeros(v.size, int)
+    direction = np.zeros(v.size, int)
+    for i, s in enumerate(split_strokes(v, p, min_points=2)):
+        sl = slice(s.start, s.start + s.volume_ul.size)
+        stroke[sl] = i
+        direction[sl] = 1 if s.direction == "loading" else -1
+    w = RunWriter(path, protocol="import", parameters={"source": source}, rig={},
+                  notes=f"imported from {source}", extra_attrs={"params": json.dumps(
+                      rec.get("params", {}), default=str)})
+    w.append({"t_s": t, "volume_ul": v, "p_kpa": p, "p_std_kpa": np.zeros(v.size),
+              "count": np.ones(v.size, int), "cycle": stroke // 2, "stroke": stroke,
+              "direction": direction, "phase": np.zeros(v.size, int)})
+    w.close("complete")
+    return Path(path)
 
 
 class LockFile:

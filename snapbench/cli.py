@@ -6,6 +6,7 @@ Exit status: 0 success, 1 "no solution exists", 2 bad input (one line on stderr,
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 
@@ -303,8 +304,9 @@ def _actuator_option(spec: str | None):
               help="Scripted prompt answers (JSON or TOML: key = answer).")
 @click.option("--notes", default="", help="Operator notes stored in the run file.")
 @click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing run file.")
 def run_pv_cmd(rig_file, sim_actuator, out, resume_file, cycles, rate_ul_s, volume_ul, yes,
-               answers_file, notes, as_json):
+               answers_file, notes, as_json, overwrite):
     """PV characterisation (S3.2): prime, zero, precondition, then N cycles step by step.
 
     Writes one HDF5 run file (docs/run-format.md), prints the thresholds with their spread,
@@ -319,6 +321,8 @@ def run_pv_cmd(rig_file, sim_actuator, out, resume_file, cycles, rate_ul_s, volu
 
     if bool(out) == bool(resume_file):
         raise BadInput("give --out RUN.h5 for a new run or --resume RUN.h5, not both or neither")
+    if out and os.path.exists(out) and not overwrite:
+        raise BadInput(f"{out} exists: choose another name, --resume it, or pass --overwrite")
     try:
         cfg = load(rig_file)
     except ConfigError as e:
@@ -371,6 +375,32 @@ def _print_analysis(res: dict | None, as_json: bool, path) -> None:
                f"(Δp {fmt(iso['dp_deflation_kpa'], 'kPa')})")
     click.echo(f"run file: {path}")
     click.echo(f"reanalyse: snapbench analyze {path} --json")
+
+
+@main.command("import")
+@click.argument("path", type=click.Path(dir_okay=False))
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Run file to write.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing run file.")
+def import_cmd(path, out, overwrite):
+    """Turn a CSV (units in the header) or a simulation JSON into a run file, then analyse it."""
+    from snapbench.analysis.importers import ImportError_, load_record
+    from snapbench.analysis.thresholds import AnalysisError
+    from snapbench.protocols.runfile import RunFileError, import_record
+
+    if os.path.exists(out) and not overwrite:
+        raise BadInput(f"{out} exists: choose another name or pass --overwrite")
+    try:
+        rec = load_record(path)
+        import_record(out, rec, source=str(path))
+        from snapbench.protocols.runner import analyze_run
+        from snapbench.protocols.runfile import write_analysis
+
+        res = analyze_run(out)
+        write_analysis(out, res)
+    except (ImportError_, AnalysisError, RunFileError) as e:
+        raise BadInput(str(e)) from None
+    click.echo(f"imported {len(rec['volume_ul'])} samples from {path} into {out}")
+    _print_analysis(res, False, out)
 
 
 @main.command("analyze")

@@ -1,0 +1,172 @@
+"""Threshold extraction (S5) on arrays and files: accuracy and robustness."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from snapbench.analysis.importers import ImportError_, load_record
+from snapbench.analysis.thresholds import AnalysisError, analyze
+from snapbench.mocks.physics import ActuatorModel, synthetic_curve
+
+CLI = [sys.executable, "-m", "snapbench.cli"]
+STEP = 2.0833
+
+
+def record(cycles=3, step=STEP, noise=0.0, quant=0.0, seed=0, curve=None):
+    a = ActuatorModel(curve or synthetic_curve(13.29, 4.28), mullins=0, viscous_kpa_s_per_ul=0)
+    up = np.arange(0, 800, step)
+    v = np.concatenate([np.concatenate([up, up[::-1]]) for _ in range(cycles)])
+    p, _ = a.respond_volume(v, np.zeros(v.size))
+    p = p + np.random.default_rng(seed).normal(0, noise, v.size) if noise else p
+    if quant:
+        p = np.round(p / quant) * quant
+    return v, p
+
+
+def check(r, tol_max=0.003, tol_min=0.01):
+    assert r["p_max_kpa"] == pytest.approx(13.29, rel=tol_max)
+    assert r["p_min_kpa"] == pytest.approx(4.28, rel=tol_min)
+    assert r["isochoric"]["v_inflation_ul"] == pytest.approx(520, rel=0.02)
+    assert r["isochoric"]["v_deflation_ul"] == pytest.approx(300, rel=0.02)
+
+
+def test_clean_data():
+    check(analyze(*record()))
+
+
+def test_noise_and_quantisation():
+    check(analyze(*record(noise=0.01, quant=0.0152)))
+
+
+def test_flat_maximum():
+    # a broad peak: 3x the volume scale of the default
+    c = synthetic_curve(13.29, 4.28, v_pmax=480, v_up=700, v_pmin=650, v_down=400, v_end=1500)
+    a = ActuatorModel(c, mullins=0, viscous_kpa_s_per_ul=0)
+    up = np.arange(0, 1000, STEP)
+    v = np.concatenate([up, up[::-1]])
+    p, _ = a.respond_volume(v, np.zeros(v.size))
+    r = analyze(v, np.round(p / 0.0152) * 0.0152)
+    assert r["p_max_kpa"] == pytest.approx(13.29, rel=0.003)
+
+
+def test_repeated_and_non_uniform_volumes():
+    v, p = record(cycles=2)
+    rng = np.random.default_rng(2)
+    keep = np.sort(rng.choice(v.size, int(0.8 * v.size), replace=False))  # non-uniform steps
+    v2, p2 = v[keep], p[keep]
+    v2 = np.repeat(v2, 2)  # every volume twice
+    p2 = np.repeat(p2, 2)
+    check(analyze(v2, p2), tol_max=0.005)
+
+
+def test_nans_are_dropped():
+    v, p = record()
+    p = p.copy()
+    p[::37] = np.nan
+    v = v.copy()
+    v[5::53] = np.nan
+    check(analyze(v, p))
+
+
+def test_truncated_stroke():
+    v, p = record(cycles=2)
+    n = v.size // 2 + 100  # second inflation cut before its peak
+    r = analyze(v[:n], p[:n])
+    assert r["p_max_kpa"] == pytest.approx(13.29, rel=0.003)
+    assert len(r["cycles"]) == 2 and r["cycles"][1]["p_max_kpa"] is None
+
+
+def test_reversed_file_with_time_column():
+    v, p = record()
+    t = np.arange(v.size, dtype=float)
+    check(analyze(v[::-1], p[::-1], t[::-1]))  # rows stored newest first
+
+
+def test_several_snaps_in_a_stroke():
+    v, p = record(cycles=1, curve=synthetic_curve(13.29, 4.28, folds=3))
+    r = analyze(v, p, events=True)
+    load = r["strokes"][0]
+    assert load["direction"] == "loading"
+    assert sum(e["kind"] == "isochoric" for e in load["events"]) == 3
+
+
+def test_unusable_inputs():
+    with pytest.raises(AnalysisError):
+        analyze([1.0, 2.0], [1.0, 2.0])
+    with pytest.raises(AnalysisError):
+        analyze(np.ones(50), np.arange(50.0))  # volume never changes
+    with pytest.raises(AnalysisError):
+        analyze(np.full(50, np.nan), np.arange(50.0))
+
+
+def write_csv(path, header, rows):
+    path.write_text(header + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+
+
+def test_csv_units_are_converted(tmp_path):
+    v, p = record(cycles=1)
+    f = tmp_path / "a.csv"
+    write_csv(f, "# Volume [mL],Pressure [Bar]", zip(v / 1000, p / 100))
+    rec = load_record(f)
+    assert rec["volume_ul"][-1] == pytest.approx(v[-1]) and rec["p_kpa"][10] == pytest.approx(p[10])
+    g = tmp_path / "b.csv"
+    write_csv(g, "volume_ul,pressure_kpa,time_s", zip(v, p, range(v.size)))
+    assert load_record(g)["t_s"][3] == 3
+
+
+@pytest.mark.parametrize("header,needle", [
+    ("# Volume [mL],Force [N]", "no pressure column"),
+    ("# Volume [gallon],Pressure [Bar]", "unknown unit"),
+    ("# Volume,Pressure [Bar]", "has no unit"),
+])
+def test_csv_bad_headers(tmp_path, header, needle):
+    f = tmp_path / "bad.csv"
+    write_csv(f, header, [(1, 2)] * 10)
+    with pytest.raises(ImportError_, match=needle):
+        load_record(f)
+
+
+def test_simulation_json(tmp_path):
+    v, p = record(cycles=1)
+    half = v.size // 2
+    d = {"params": {"theta": 46, "units": {"p": "MPa", "v": "mm3"}},
+         "p": {"infl": (p[:half] / 1000).tolist(), "defl": (p[half:] / 1000).tolist()},
+         "v": {"infl": v[:half].tolist(), "defl": v[half:].tolist()},
+         "t": {"infl": list(range(half)), "defl": list(range(half, v.size))}}
+    f = tmp_path / "sim.json"
+    f.write_text(json.dumps(d))
+    rec = load_record(f)
+    check(analyze(rec["volume_ul"], rec["p_kpa"], rec["t_s"]))
+
+
+@pytest.mark.parametrize("content,name", [
+    ("", "empty.csv"),
+    ("volume_ul,pressure_kpa\n" + "nan,nan\n" * 20, "nan.csv"),
+    ("volume_ul,pressure_kpa\n1,2\n", "short.csv"),
+    ("{not json", "bad.json"),
+])
+def test_cli_bad_files_exit_2(tmp_path, content, name):
+    f = tmp_path / name
+    f.write_text(content)
+    p = subprocess.run(CLI + ["analyze", str(f), "--json"], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_cli_analyze_csv_events(tmp_path):
+    v, p = record(cycles=2)
+    f = tmp_path / "d.csv"
+    write_csv(f, "volume_ul,pressure_kpa", zip(v, p))
+    out = subprocess.run(CLI + ["analyze", str(f), "--events", "--json"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0
+    d = json.loads(out.stdout)
+    assert [s["direction"] for s in d["strokes"]] == ["loading", "unloading"] * 2
+    kinds = {e["kind"] for s in d["strokes"] for e in s["events"]}
+    assert kinds == {"isobaric", "isochoric"}
+    assert set(d) >= {"p_max_kpa", "p_min_kpa", "p_max_std_kpa", "p_min_std_kpa", "dv_pmax_ul",
+                      "dv_pmin_ul", "isochoric", "cycles", "strokes"}

@@ -1,0 +1,149 @@
+"""PV characterisation end to end: run files, recovery after SIGKILL, concurrent reading."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from snapbench.instruments.config import builtin_sim
+from snapbench.mocks.physics import ActuatorModel, synthetic_curve
+from snapbench.protocols import runfile
+from snapbench.protocols.engine import Answers
+from snapbench.protocols.pv import PVParams
+from snapbench.protocols.runner import run_pv
+
+CLI = [sys.executable, "-m", "snapbench.cli"]
+
+
+def test_pv_run_recovers_the_simulated_thresholds(tmp_path):
+    """Paper noise (15.2 Pa counts, 50 Hz pickup, drift), 5 cycles: p_max within 0.3 %, p_min
+    within 1 %, isochoric volumes within 2 % of the actuator's true values."""
+    curve = synthetic_curve(13.29, 4.28, v_up=520.0, v_down=300.0)
+    act = ActuatorModel(curve)
+    scales = []
+
+    def truth(ev):
+        if ev["type"] == "stroke_start" and ev["phase"] == 0 and ev["volume_ul"] > 0:
+            scales.append(act.scale())  # Mullins residue at this cycle
+
+    out = run_pv(tmp_path / "run.h5", builtin_sim(), PVParams(), answers=Answers(yes=True),
+                 sim_options={"actuator": act}, progress=False, sinks=[truth])
+    assert out.status == "complete"
+    r = out.analysis
+    s = float(np.mean(scales))
+    assert r["p_max_kpa"] == pytest.approx(13.29 * s, rel=0.003)
+    assert r["p_min_kpa"] == pytest.approx(curve.p_min * s, rel=0.01)
+    assert r["isochoric"]["v_inflation_ul"] == pytest.approx(520.0, rel=0.02)
+    assert r["isochoric"]["v_deflation_ul"] == pytest.approx(300.0, rel=0.02)
+    assert len(r["cycles"]) == 5
+    assert r["p_max_std_kpa"] < 0.05
+
+
+def test_run_file_schema_and_events(tmp_path):
+    out = run_pv(tmp_path / "run.h5", builtin_sim(), PVParams(cycles=2, volume_ul=600.0),
+                 answers=Answers(yes=True), notes="bench test", progress=False)
+    run = runfile.read(out.path)
+    assert run.status == "complete" and run.end_time
+    a = run.attrs
+    assert a["format"] == "snapbench-run" and a["protocol"] == "pv" and a["notes"] == "bench test"
+    assert json.loads(a["parameters"])["cycles"] == 2
+    assert json.loads(a["rig"])["pump"]["ul_per_step"] == pytest.approx(2.0833, abs=1e-4)
+    assert "transducer_gain_kpa_per_v" in json.loads(a["calibration"])
+    m = run.measurement()
+    steps = int(round(600 / 2.08333))
+    assert m["t_s"].size == 2 * 2 * steps
+    assert set(np.unique(m["cycle"])) == {0, 1}
+    assert np.all(np.diff(run.samples["t_s"]) > 0)
+    kinds = [e["kind"] for e in run.events]
+    syncs = [e for e in run.events if e["kind"] == "sync"]
+    assert len(syncs) == 2 * 2 * 2  # start and end of every measured stroke
+    assert "prompt" in kinds and "answer" in kinds and "checkpoint" in kinds and "zero" in kinds
+    assert run.checkpoint == {"phase": "measure", "cycle": 2}
+    assert run.analysis["p_max_kpa"] > 13 and len(run.analysis["curve"]["loading"]["p_kpa"]) == steps
+
+
+def test_prompt_without_answer_aborts_safely(tmp_path):
+    p = subprocess.run(CLI + ["run", "pv", "--out", str(tmp_path / "r.h5")], capture_output=True,
+                       text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert p.returncode == 1 and "needs an answer" in p.stderr
+    assert runfile.read(tmp_path / "r.h5").status == "aborted"
+
+
+def test_answer_file_drives_prompts(tmp_path):
+    ans = tmp_path / "answers.toml"
+    ans.write_text("assemble = true\ndegas = true\nreservoir = true\n\"close-reservoir\" = true\n")
+    out = tmp_path / "r.h5"
+    p = subprocess.run(CLI + ["run", "pv", "--out", str(out), "--answers", str(ans), "--cycles",
+                              "1", "--volume", "600"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "p_max" in p.stdout and f"snapbench analyze {out}" in p.stdout
+
+
+def test_sigkill_mid_cycle_recovers_and_resumes(tmp_path):
+    out = tmp_path / "run.h5"
+    proc = subprocess.Popen(CLI + ["run", "pv", "--rig", "sim", "--sim-actuator",
+                                   "pmax=13.29kPa pmin=4.28kPa", "--out", str(out), "--yes"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    seen = []
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # a concurrent reader follows the run
+            if out.exists():
+                try:
+                    run = runfile.read(out)
+                except (runfile.RunFileError, OSError, KeyError):
+                    continue
+                m = run.measurement()
+                seen.append(m["t_s"].size)
+                if m["t_s"].size and m["cycle"].max() >= 1 and m["t_s"].size % 768 > 200:
+                    break  # in the middle of measurement cycle 2
+            time.sleep(0.05)
+        else:
+            pytest.fail("the run did not reach cycle 2")
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert len(seen) > 2 and seen[-1] > seen[0]  # read while being written
+    crashed = runfile.read(out)
+    assert crashed.status == "running"  # the writer never closed it
+    flushed = crashed.samples["t_s"].size
+    assert flushed >= seen[-1]
+    runfile.recover(out)
+    rec = runfile.read(out, swmr=False)
+    assert rec.status == "crashed" and rec.samples["t_s"].size == flushed
+    assert (tmp_path / "run.crashed.h5").exists()
+    assert rec.checkpoint == {"phase": "measure", "cycle": 1}
+    p = subprocess.run(CLI + ["run", "pv", "--resume", str(out), "--yes"], capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    done = runfile.read(out)
+    assert done.status == "resumed"
+    assert done.samples["t_s"].size > flushed
+    assert done.analysis is not None and len(done.analysis["cycles"]) >= 5
+
+
+def test_resume_refuses_a_complete_run(tmp_path):
+    out = run_pv(tmp_path / "r.h5", builtin_sim(), PVParams(cycles=1, volume_ul=600.0),
+                 answers=Answers(yes=True), progress=False)
+    p = subprocess.run(CLI + ["run", "pv", "--resume", str(out.path), "--yes"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "complete" in p.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--sim-actuator", "pmax=13.29kPa"], "needs at least pmax= and pmin="),
+    (["--sim-actuator", "pmax=1kPa pmin=4kPa"], "must be greater"),
+    (["--sim-actuator", "pmax=13psi pmin=4kPa"], "bad unit"),
+    (["--rate", "500"], "rate_ul_s"),
+])
+def test_bad_run_inputs_exit_2(tmp_path, args, needle):
+    p = subprocess.run(CLI + ["run", "pv", "--out", str(tmp_path / "r.h5"), "--yes", *args],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
