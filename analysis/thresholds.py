@@ -136,61 +136,51 @@ def _jumps(v: np.ndarray, p: np.ndarray, sigma: float, sign: int) -> list[int]:
     return out
 
 
-FIT_HALF_WIDTH = 3  # points each side of the extremum in the quadratic fit (benchmarks/bench_thresholds.py)
+FIT_HALF_UL = 6.5  # volume span each side of an extremum for the quadratic fit (µL)
+# chosen from benchmarks/bench_thresholds.py: wider windows bias the asymmetric p_min valley,
+# narrower ones follow the noise; 6.5 µL is 3 points at the paper's 2.1 µL steps
 
 
 def stroke_events(s: Stroke, *, window: int | None = None,
-                  fit_half: int = FIT_HALF_WIDTH) -> list[SnapEvent]:
+                  fit_half: int | None = None) -> list[SnapEvent]:
     """Every snap of one stroke: isobaric extrema and isochoric jumps, in stroke order.
 
     ``window`` is the smoothing width used to find extrema (points); ``fit_half`` the number of
-    raw points each side of the extremum in the quadratic fit.
+    raw points each side of the extremum in the quadratic fit (default: FIT_HALF_UL of volume).
     """
+    from scipy.signal import find_peaks
+
     v, p = s.volume_ul, s.pressure_kpa
     n = p.size
     sigma = noise_level(p)
     loading = s.direction == "loading"
-    sgn = 1 if loading else -1  # look for maxima on loading, minima on unloading
+    sgn = 1 if loading else -1  # maxima on loading, minima on unloading
+    dv_all = np.abs(np.diff(v))
+    step = float(np.median(dv_all[dv_all > 0])) if np.any(dv_all > 0) else 1.0
+    if fit_half is None:
+        fit_half = max(2, int(round(FIT_HALF_UL / step)))
     w = window or max(3, min(n // 20, 15))
     q = _smooth(p * sgn, w)
     span = float(np.ptp(p)) or 1.0
     prom_min = max(6 * sigma, 0.02 * span)
     events: list[SnapEvent] = []
-    # isochoric jumps: drops on loading, rises on unloading
-    jumps = _jumps(v, p, sigma, -sgn)
-    # isobaric extrema: local extremum of the smoothed curve followed by a fall of at least
-    # prom_min (or an isochoric jump) before it comes back above it
-    i = 1
-    while i < n - 1:
-        if q[i] >= q[i - 1] and q[i] >= q[i + 1]:
-            j = i + 1
-            fell = False
-            while j < n and q[j] <= q[i] + 1e-12:
-                if q[i] - q[j] >= prom_min:
-                    fell = True
-                    break
-                j += 1
-            if fell:
-                # refine on the raw data near the smoothed extremum
-                a, b = max(0, i - w), min(n, i + w + 1)
-                k = a + int(np.argmax(p[a:b] * sgn))
-                va, pa = _quadratic_apex(v, p, k, fit_half)
-                # volume jump: where the stroke comes back to the same pressure after the fall
-                after = np.flatnonzero((p[j:] * sgn) >= pa * sgn)
-                dv = None
-                if after.size and j + int(after[0]) > 0:
-                    m = j + int(after[0])
-                    # interpolate between m-1 and m
-                    p0, p1 = p[m - 1], p[m]
-                    f = 0.0 if p1 == p0 else (pa - p0) / (p1 - p0)
-                    vend = v[m - 1] + np.clip(f, 0, 1) * (v[m] - v[m - 1])
-                    dv = float(abs(vend - va))
-                events.append(SnapEvent("isobaric", pa, va, dv_ul=dv))
-                # continue after this feature's fall
-                i = j
-                continue
-        i += 1
-    for k in jumps:
+    peaks, props = find_peaks(q, prominence=prom_min)
+    for i, rb in zip(peaks, props["right_bases"]):
+        a, b = max(0, i - w), min(n, i + w + 1)
+        k = a + int(np.argmax(p[a:b] * sgn))
+        va, pa = _quadratic_apex(v, p, k, fit_half)
+        # volume jump: where the stroke comes back to the same pressure after its fall
+        j = int(rb)
+        after = np.flatnonzero((p[j:] * sgn) >= pa * sgn)
+        dv = None
+        if after.size and j + int(after[0]) > 0:
+            m = j + int(after[0])
+            p0, p1 = p[m - 1], p[m]
+            f = 0.0 if p1 == p0 else (pa - p0) / (p1 - p0)
+            vend = v[m - 1] + np.clip(f, 0, 1) * (v[m] - v[m - 1])
+            dv = float(abs(vend - va))
+        events.append(SnapEvent("isobaric", pa, va, dv_ul=dv))
+    for k in _jumps(v, p, sigma, -sgn):
         pre = p[max(0, k - 1): k + 1].mean() if k > 0 else p[k]
         post = p[k + 1: min(n, k + 3)].mean()
         # the snap happened between samples k and k+1: take the midpoint volume
