@@ -191,7 +191,12 @@ def stroke_events(s: Stroke, *, window: int | None = None,
     return events
 
 
-def analyze(volume, pressure, time=None, *, events: bool = False) -> dict:
+def _sorted(s: Stroke):
+    order = np.argsort(s.volume_ul)
+    return s.volume_ul[order], s.pressure_kpa[order]
+
+
+def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, allie=None) -> dict:
     """Thresholds of a PV record with several cycles: averages, spreads and per-cycle values.
 
     Returns kPa and µL: ``p_max_kpa``, ``p_min_kpa``, their standard deviations over cycles,

@@ -415,7 +415,8 @@ def analyze_cmd(path, events, as_json):
 
     try:
         rec = load_record(path)
-        res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events)
+        res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
+                      allvd=rec.get("allvd"), allie=rec.get("allie"))
     except (ImportError_, AnalysisError, RunFileError) as e:
         raise BadInput(str(e)) from None
     if as_json:
