@@ -26,3 +26,14 @@ def cycle_average(volume_ul, p_kpa, stroke, direction) -> dict[str, dict[str, li
                      "p_std_kpa": (pp.std(axis=0, ddof=1) if len(rows) > 1
                                    else np.zeros(n)).tolist()}
     return out
+
+
+def over_actuators(results: list[dict]) -> dict:
+    """Mean and standard deviation across actuators (one analysis result each, kPa / µL)."""
+    out: dict = {"actuators": len(results)}
+    for key in ("p_max_kpa", "p_min_kpa", "dv_pmax_ul", "dv_pmin_ul"):
+        vals = [r[key] for r in results if r.get(key) is not None]
+        stem = key.rsplit("_", 1)
+        out[key] = float(np.mean(vals)) if vals else None
+        out[f"{stem[0]}_std_{stem[1]}"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
+    return out

@@ -26,6 +26,8 @@ class SnapEvent:
     volume_ul: float
     dp_kpa: float | None = None  # pressure jump of an isochoric snap
     dv_ul: float | None = None  # volume jump of an isobaric snap
+    i_start: float | None = None  # fractional sample index of the snap's start in its stroke
+    i_end: float | None = None  # ... and of its end (isobaric: where p comes back)
 
 
 @dataclass
@@ -172,14 +174,15 @@ def stroke_events(s: Stroke, *, window: int | None = None,
         # volume jump: where the stroke comes back to the same pressure after its fall
         j = int(rb)
         after = np.flatnonzero((p[j:] * sgn) >= pa * sgn)
-        dv = None
+        dv = i_end = None
         if after.size and j + int(after[0]) > 0:
             m = j + int(after[0])
             p0, p1 = p[m - 1], p[m]
-            f = 0.0 if p1 == p0 else (pa - p0) / (p1 - p0)
-            vend = v[m - 1] + np.clip(f, 0, 1) * (v[m] - v[m - 1])
+            f = float(np.clip(0.0 if p1 == p0 else (pa - p0) / (p1 - p0), 0, 1))
+            vend = v[m - 1] + f * (v[m] - v[m - 1])
             dv = float(abs(vend - va))
-        events.append(SnapEvent("isobaric", pa, va, dv_ul=dv))
+            i_end = m - 1 + f
+        events.append(SnapEvent("isobaric", pa, va, dv_ul=dv, i_start=float(k), i_end=i_end))
     for k in _jumps(v, p, sigma, -sgn):
         pre = p[max(0, k - 1): k + 1].mean() if k > 0 else p[k]
         post = p[k + 1: min(n, k + 3)].mean()
@@ -196,37 +199,99 @@ def _sorted(s: Stroke):
     return s.volume_ul[order], s.pressure_kpa[order]
 
 
-def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, allie=None) -> dict:
+def _sorted(s: Stroke):
+    order = np.argsort(s.volume_ul)
+    return s.volume_ul[order], s.pressure_kpa[order]
+
+
+def _at(arr: np.ndarray, i: float) -> float:
+    return float(np.interp(i, np.arange(arr.size), arr))
+
+
+def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, allie=None,
+            y=None) -> dict:
     """Thresholds of a PV record with several cycles: averages, spreads and per-cycle values.
 
     Returns kPa and µL: ``p_max_kpa``, ``p_min_kpa``, their standard deviations over cycles,
     ``dv_pmax_ul``, ``dv_pmin_ul``, ``isochoric`` (``v_inflation_ul``, ``v_deflation_ul``,
     ``dp_inflation_kpa``, ``dp_deflation_kpa``) and ``cycles``; with ``events=True`` also
     ``strokes`` with every snap event.
+
+    With a dissipation history ``allvd`` (simulation results) the isochoric snaps come from the
+    dissipation-peak method of S5.2 instead of pressure jumps. With apex displacement ``y``
+    (mm) and internal energy ``allie`` the isobaric snaps also get their stroke ``dy_*_mm`` and
+    released energy ``du_*`` (S5.1: minus the change of internal energy plus the fluid work
+    p*ΔV; ALLIE units, p*ΔV taken as kPa*µL = mJ).
     """
-    v, p, _ = clean(volume, pressure, time)
+    v0 = np.asarray(volume, float)
+    p0 = np.asarray(pressure, float)
+    extra_series = {"y": y, "allie": allie, "allvd": allvd}
+    aux = {}
+    if any(a is not None for a in extra_series.values()):
+        # auxiliary series must stay aligned with the rows kept: no time sorting here
+        ok = np.isfinite(v0) & np.isfinite(p0)
+        for k, a in extra_series.items():
+            if a is None:
+                aux[k] = None
+                continue
+            a = np.asarray(a, float)
+            if a.shape != v0.shape:
+                raise AnalysisError(f"{k} must have one value per volume sample")
+            aux[k] = a[ok]
+        t_aux = None if time is None else np.asarray(time, float)[ok]
+        v, p, _ = clean(v0[ok], p0[ok])
+    else:
+        aux = {"y": None, "allie": None, "allvd": None}
+        t_aux = None
+        v, p, _ = clean(volume, pressure, time)
     strokes = split_strokes(v, p)
     if not strokes:
         raise AnalysisError("no stroke with at least 5 samples")
     for s in strokes:
         stroke_events(s)
+        if aux["allvd"] is not None:
+            from .dissipation import dissipation_snaps
+
+            sl = slice(s.start, s.start + s.volume_ul.size)
+            iso = next((e for e in s.events if e.kind == "isobaric"), None)
+            snaps = dissipation_snaps(
+                s.volume_ul, aux["allvd"][sl], t=None if t_aux is None else t_aux[sl],
+                p=s.pressure_kpa, allie=None if aux["allie"] is None else aux["allie"][sl],
+                p_extreme_index=None if iso is None else int(iso.i_start))
+            s.events = [e for e in s.events if e.kind != "isochoric"] + [
+                SnapEvent("isochoric", float(np.interp(d.v_start_ul, *_sorted(s))),
+                          d.v_start_ul, dp_kpa=d.dp_kpa) for d in snaps]
+            s.events.sort(key=lambda e: e.volume_ul if s.direction == "loading" else -e.volume_ul)
     cycles = []
     current: dict = {}
     for s in strokes:
         first_iso = next((e for e in s.events if e.kind == "isobaric"), None)
         first_jump = next((e for e in s.events if e.kind == "isochoric"), None)
+        tag = "pmax" if s.direction == "loading" else "pmin"
+        extra = {}
+        if first_iso is not None and first_iso.i_end is not None:
+            sl = slice(s.start, s.start + s.volume_ul.size)
+            if aux["y"] is not None:
+                ys = aux["y"][sl]
+                extra[f"dy_{tag}_mm"] = abs(_at(ys, first_iso.i_end) - _at(ys, first_iso.i_start))
+            if aux["allie"] is not None:
+                us = aux["allie"][sl]
+                du_in = _at(us, first_iso.i_end) - _at(us, first_iso.i_start)
+                signed_dv = _at(s.volume_ul, first_iso.i_end) - _at(s.volume_ul, first_iso.i_start)
+                extra[f"du_{tag}"] = float(-du_in + first_iso.pressure_kpa * signed_dv * 1e-3)
         if s.direction == "loading":
             if current:
                 cycles.append(current)
             current = {"p_max_kpa": first_iso.pressure_kpa if first_iso else None,
                        "dv_pmax_ul": first_iso.dv_ul if first_iso else None,
                        "v_inflation_ul": first_jump.volume_ul if first_jump else None,
-                       "dp_inflation_kpa": first_jump.dp_kpa if first_jump else None}
+                       "dp_inflation_kpa": first_jump.dp_kpa if first_jump else None, **extra}
         else:
             current.update({"p_min_kpa": first_iso.pressure_kpa if first_iso else None,
                             "dv_pmin_ul": first_iso.dv_ul if first_iso else None,
                             "v_deflation_ul": first_jump.volume_ul if first_jump else None,
-                            "dp_deflation_kpa": first_jump.dp_kpa if first_jump else None})
+                            "dp_deflation_kpa": first_jump.dp_kpa if first_jump else None,
+                            **extra})
     if current:
         cycles.append(current)
 
@@ -241,6 +306,9 @@ def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, al
     out["p_min_kpa"], out["p_min_std_kpa"] = stat("p_min_kpa")
     out["dv_pmax_ul"] = stat("dv_pmax_ul")[0]
     out["dv_pmin_ul"] = stat("dv_pmin_ul")[0]
+    for key in ("dy_pmax_mm", "dy_pmin_mm", "du_pmax", "du_pmin"):
+        if any(key in c for c in cycles):
+            out[key] = stat(key)[0]
     out["isochoric"] = {
         "v_inflation_ul": stat("v_inflation_ul")[0],
         "v_deflation_ul": stat("v_deflation_ul")[0],

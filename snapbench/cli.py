@@ -404,25 +404,45 @@ def import_cmd(path, out, overwrite):
 
 
 @main.command("analyze")
-@click.argument("path", type=click.Path(dir_okay=False))
+@click.argument("paths", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--events", is_flag=True, help="Add every snap event of every stroke.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def analyze_cmd(path, events, as_json):
-    """Thresholds of a run file (.h5), a CSV or a simulation JSON (S5), in kPa and µL."""
+def analyze_cmd(paths, events, as_json):
+    """Thresholds of run files (.h5), CSVs or simulation JSON (S5), in kPa and µL.
+
+    With several files (e.g. five actuators of one geometry, Fig. 2A), each is analysed and
+    "over_actuators" gives the mean and the standard deviation across them.
+    """
+    from snapbench.analysis.cycles import over_actuators
     from snapbench.analysis.importers import ImportError_, load_record
     from snapbench.analysis.thresholds import AnalysisError, analyze
     from snapbench.protocols.runfile import RunFileError
 
-    try:
-        rec = load_record(path)
-        res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
-                      allvd=rec.get("allvd"), allie=rec.get("allie"))
-    except (ImportError_, AnalysisError, RunFileError) as e:
-        raise BadInput(str(e)) from None
+    results = []
+    for path in paths:
+        try:
+            rec = load_record(path)
+            results.append(analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
+                                   allvd=rec.get("allvd"), allie=rec.get("allie"),
+                                   y=rec.get("y")))
+        except (ImportError_, AnalysisError, RunFileError) as e:
+            raise BadInput(str(e)) from None
+    if len(results) == 1:
+        if as_json:
+            click.echo(json.dumps(results[0]))
+        else:
+            _print_analysis(results[0], False, paths[0])
+        return
+    summary = over_actuators(results)
     if as_json:
-        click.echo(json.dumps(res))
-    else:
-        _print_analysis(res, False, path)
+        click.echo(json.dumps({"files": [{"path": p, **r} for p, r in zip(paths, results)],
+                               "over_actuators": summary}))
+        return
+    for p, r in zip(paths, results):
+        click.echo(f"{p}: p_max {r['p_max_kpa']:.3f} kPa, p_min {r['p_min_kpa']:.3f} kPa")
+    click.echo(f"over {len(results)} actuators: p_max {summary['p_max_kpa']:.3f} ± "
+               f"{summary['p_max_std_kpa']:.3f} kPa, p_min {summary['p_min_kpa']:.3f} ± "
+               f"{summary['p_min_std_kpa']:.3f} kPa")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -170,3 +170,36 @@ def test_cli_analyze_csv_events(tmp_path):
     assert kinds == {"isobaric", "isochoric"}
     assert set(d) >= {"p_max_kpa", "p_min_kpa", "p_max_std_kpa", "p_min_std_kpa", "dv_pmax_ul",
                       "dv_pmin_ul", "isochoric", "cycles", "strokes"}
+
+
+def test_stroke_and_energy_of_isobaric_snaps():
+    a = ActuatorModel(synthetic_curve(13.29, 4.28, stroke_mm=6.0), mullins=0,
+                      viscous_kpa_s_per_ul=0)
+    up = np.arange(0, 800, STEP)
+    v = np.concatenate([up, up[::-1]])
+    p, y = a.respond_volume(v, np.zeros(v.size))
+    u = np.zeros(v.size)  # no elastic energy change: released energy is the fluid work p*ΔV
+    r = analyze(v, p, y=y, allie=u)
+    dv = r["dv_pmax_ul"]
+    assert r["dy_pmax_mm"] == pytest.approx(6.0 + 0.002 * dv, rel=0.01)
+    assert r["du_pmax"] == pytest.approx(13.29 * dv * 1e-3, rel=0.01)  # kPa * µL = mJ
+
+
+def test_statistics_over_actuators(tmp_path):
+    files = []
+    for k, pmax in enumerate((13.0, 13.3, 13.6)):
+        a = ActuatorModel(synthetic_curve(pmax, 4.28), mullins=0, viscous_kpa_s_per_ul=0)
+        up = np.arange(0, 800, STEP)
+        v = np.concatenate([up, up[::-1]] * 2)
+        p, _ = a.respond_volume(v, np.zeros(v.size))
+        f = tmp_path / f"a{k}.csv"
+        write_csv(f, "volume_ul,pressure_kpa", zip(v, p))
+        files.append(str(f))
+    out = subprocess.run(CLI + ["analyze", *files, "--json"], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    assert len(d["files"]) == 3
+    o = d["over_actuators"]
+    assert o["p_max_kpa"] == pytest.approx(13.3, rel=1e-3)
+    assert o["p_max_std_kpa"] == pytest.approx(0.3, rel=0.01)

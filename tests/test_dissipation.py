@@ -57,9 +57,14 @@ def test_simulation_json_uses_the_dissipation_method(tmp_path):
     up = np.linspace(0, 800, 400)
     v = np.concatenate([up, up[::-1]])
     p, _ = a.respond_volume(v, np.zeros(v.size))
-    # dissipation bumps where the shell snaps, 6 µL after the turning points (inertia)
-    rate = 1e-5 + 0.05 * np.exp(-0.5 * ((np.arange(v.size) - 262) / 2.0) ** 2) \
-        + 0.05 * np.exp(-0.5 * ((np.arange(v.size) - 652) / 2.0) ** 2)
+    # dissipation bumps 10 samples (20 µL) after the pressure jumps at 520 / 300 µL, so the
+    # result shows which method was used
+    half = v.size // 2
+    k_up = int(np.argmax(v[:half] > 520)) + 10
+    k_dn = half + int(np.argmax(v[half:] < 300)) + 10
+    i = np.arange(v.size)
+    rate = 1e-5 + 0.05 * np.exp(-0.5 * ((i - k_up) / 2.0) ** 2) \
+        + 0.05 * np.exp(-0.5 * ((i - k_dn) / 2.0) ** 2)
     allvd = np.cumsum(rate)
     h = v.size // 2
     d = {"params": {}, "p": {"infl": p[:h].tolist(), "defl": p[h:].tolist()},
@@ -71,6 +76,9 @@ def test_simulation_json_uses_the_dissipation_method(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     r = json.loads(out.stdout)
-    assert r["isochoric"]["v_inflation_ul"] == pytest.approx(v[262], abs=15)
-    assert r["isochoric"]["v_deflation_ul"] == pytest.approx(v[652], abs=15)
+    # S5.2: the snap starts where the rate falls below 10x the quasi-static level, 7 samples
+    # before each peak here (0.05 exp(-d^2/8) < 1e-4); the pressure jumps are 10 samples earlier
+    assert r["isochoric"]["v_inflation_ul"] == pytest.approx(v[k_up - 7], abs=2.5)
+    assert r["isochoric"]["v_deflation_ul"] == pytest.approx(v[k_dn - 7], abs=2.5)
+    assert abs(r["isochoric"]["v_inflation_ul"] - 520) > 4
     assert r["p_max_kpa"] == pytest.approx(13.29, rel=0.003)
