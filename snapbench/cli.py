@@ -350,6 +350,10 @@ def run_pv_cmd(rig_file, sim_actuator, out, resume_file, cycles, rate_ul_s, volu
     except InstrumentError as e:
         click.echo(f"fault: {e} (rig left safe; data so far kept in the run file)", err=True)
         sys.exit(EXIT_NO_SOLUTION)
+    except KeyboardInterrupt:
+        click.echo("aborted by the operator: rig left safe, data so far kept in the run file "
+                   f"(resume with: snapbench run pv --resume {resume_file or out})", err=True)
+        sys.exit(EXIT_NO_SOLUTION)
     _print_analysis(outcome.analysis, as_json, outcome.path)
 
 

@@ -147,3 +147,46 @@ def test_bad_run_inputs_exit_2(tmp_path, args, needle):
     p = subprocess.run(CLI + ["run", "pv", "--out", str(tmp_path / "r.h5"), "--yes", *args],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
+
+
+def _run_until_measuring(out):
+    proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        if out.exists():
+            try:
+                m = runfile.read(out).measurement()
+            except (runfile.RunFileError, OSError, KeyError):
+                m = None
+            if m is not None and m["t_s"].size > 100:
+                return proc
+        time.sleep(0.05)
+    proc.kill()
+    pytest.fail("the run did not reach its measurement")
+
+
+def test_first_ctrl_c_pauses_at_the_next_checkpoint(tmp_path):
+    out = tmp_path / "run.h5"
+    proc = _run_until_measuring(out)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "paused" in err and "Traceback" not in err
+    run = runfile.read(out)
+    assert run.status == "aborted"
+    kinds = [e["kind"] for e in run.events]
+    assert "pause" in kinds
+    # it stopped at a checkpoint: a whole number of measured cycles
+    assert run.measurement()["t_s"].size % 768 == 0
+
+
+def test_second_ctrl_c_aborts_safely(tmp_path):
+    out = tmp_path / "run.h5"
+    proc = _run_until_measuring(out)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and "aborted by the operator" in err and "Traceback" not in err
+    run = runfile.read(out)
+    assert run.status == "aborted" and run.samples["t_s"].size > 100
