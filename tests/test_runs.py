@@ -183,8 +183,18 @@ def test_first_ctrl_c_pauses_at_the_next_checkpoint(tmp_path):
 def test_second_ctrl_c_aborts_safely(tmp_path):
     out = tmp_path / "run.h5"
     proc = _run_until_measuring(out)
+    # send both interrupts well inside one cycle, so the first cannot reach its checkpoint
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        n = runfile.read(out).measurement()["t_s"].size
+        if 50 < n % 768 < 300:
+            break
+        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
-    time.sleep(0.2)
+    seen = runfile.read(out).measurement()["t_s"].size
+    while runfile.read(out).measurement()["t_s"].size < seen + 20:  # the first was handled
+        assert proc.poll() is None and time.monotonic() < deadline, "run ended early"
+        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1 and "aborted by the operator" in err and "Traceback" not in err
