@@ -199,11 +199,6 @@ def _sorted(s: Stroke):
     return s.volume_ul[order], s.pressure_kpa[order]
 
 
-def _sorted(s: Stroke):
-    order = np.argsort(s.volume_ul)
-    return s.volume_ul[order], s.pressure_kpa[order]
-
-
 def _at(arr: np.ndarray, i: float) -> float:
     return float(np.interp(i, np.arange(arr.size), arr))
 

@@ -63,7 +63,7 @@ def main() -> None:
     picks = seqs[:: max(1, len(seqs) // max(1, args.brute))][: args.brute]
     t0 = time.perf_counter()
     for w in picks:
-        brute = rule5_pairs(w)
+        assert len(rule5_pairs(w)) == stats.evaluate(w, h)[1], "brute force disagrees"
     t_brute = (time.perf_counter() - t0) / len(picks)
     per_fast = t_fast / len(seqs)
     per_slow = t_slow / len(seqs)

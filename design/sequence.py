@@ -438,7 +438,7 @@ def explain_unplayable(w: Sequence[Hashable]) -> str | None:
     t = build_tables(sub, h)
     k = build_constraints(t)
     lines = [
-        f"no ordering of the snapping thresholds can play this sequence.",
+        "no ordering of the snapping thresholds can play this sequence.",
         f"Shortest unplayable passage: notes {start + 1}-{stop} of {len(codes)}: {_words(part)}",
     ]
     import itertools

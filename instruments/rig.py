@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 
+from . import firmata_codec as fc
 from .base import FirmataLink, InstrumentError
 from .clock import Clock, RealClock
 from .config import RigConfig
@@ -206,8 +207,8 @@ def check(config: RigConfig, *, sim_options: dict | None = None) -> list[tuple[s
                      f"{rig.link.port} at {config.arduino.baud} baud" if fw else
                      "no firmware report: flash ConfigurableFirmata and check arduino.baud"))
         try:
-            rig.pump.link.sysex("pump", 0x62, [0x06, config.pump.device])
-            rig.clock.sleep(0.05)
+            rig.link.sysex("pump", fc.ACCELSTEPPER, fc.stepper_report_position(config.pump.device))
+            rig.link.sync()
             rows.append(("pump", True, f"AccelStepper device {config.pump.device}, "
                          f"{rig.pump.ul_per_step:.3f} µL/step, fill {rig.pump.fill_ul:.0f} µL"))
         except InstrumentError as e:

@@ -6,8 +6,6 @@ import sys
 import threading
 import time
 
-import pytest
-
 from snapbench.instruments import firmata_codec as fc
 
 
