@@ -231,6 +231,7 @@ def sim_serve(use_pty, actuator, rig_file, realtime):
     except (ConfigError, PhysicsError) as e:
         raise BadInput(str(e)) from None
     rig = SimRig(cfg, actuator=act, virtual=False)
+    clock = rig.clock
     click.echo(f"PTY {rig.serial_port}")
     click.echo(f"simulated {cfg.name} rig, {cfg.arduino.baud} baud, actuator p_max "
                f"{act.curve.p_max:.2f} kPa, p_min {act.curve.p_min:.2f} kPa; Ctrl-C to stop",
@@ -238,7 +239,7 @@ def sim_serve(use_pty, actuator, rig_file, realtime):
     sys.stdout.flush()
     try:
         while True:
-            time.sleep(0.5)
+            clock.sleep(0.5)
     except KeyboardInterrupt:
         pass
     finally:
