@@ -36,8 +36,14 @@ class ProportionalValve:
                                       "valve.pin: on an Uno PWM pins are 3, 5, 6, 9, 10, 11") from None
             self._write = self._write_pwm
         else:
-            self._task = daqmx.Task()
-            self._task.ao_channels.add_ao_voltage_chan(cfg.channel, min_val=0.0, max_val=10.0)
+            try:
+                self._task = daqmx.Task()
+                self._task.ao_channels.add_ao_voltage_chan(cfg.channel, min_val=0.0,
+                                                           max_val=10.0)
+            except daqmx.errors.DaqError as e:
+                raise InstrumentError(self.NAME, f"cannot open the analog output {cfg.channel} "
+                                      f"(DAQmx {e.error_code})",
+                                      "valve.channel in the rig config and the AO module") from None
             self._write = self._write_ao
         self._write(0.0)
 

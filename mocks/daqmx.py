@@ -26,6 +26,7 @@ class _Channels:
                             terminal_config=constants.TerminalConfiguration.DEFAULT,
                             min_val=-5.0, max_val=5.0, units=constants.VoltageUnits.VOLTS,
                             custom_scale_name=""):
+        self._task._check_channel(physical_channel)
         self._task._channel = physical_channel
         self._task._range = (float(min_val), float(max_val))
         return SimpleNamespace(physical_channel=physical_channel)
@@ -37,6 +38,7 @@ class _AoChannels:
 
     def add_ao_voltage_chan(self, physical_channel, name_to_assign_to_channel="", min_val=-10.0,
                             max_val=10.0, units=constants.VoltageUnits.VOLTS, custom_scale_name=""):
+        self._task._check_channel(physical_channel)
         self._task._ao = physical_channel
         self._task._range = (float(min_val), float(max_val))
         return SimpleNamespace(physical_channel=physical_channel)
@@ -71,13 +73,15 @@ class Task:
         self._k = 0
         self._closed = False
 
+    def _check_channel(self, channel: str) -> None:
+        if channel not in self._rig.daq_channels:
+            raise errors.DaqError(
+                f"Physical channel {channel!r} specified does not exist on this device.",
+                -200170, self.name)
+
     def start(self) -> None:
         if self._channel is None:
             raise errors.DaqError("No channels in the task.", -200478, self.name)
-        if self._channel not in self._rig.daq_channels:
-            raise errors.DaqError(
-                f"Physical channel {self._channel!r} does not exist on this device.",
-                -200170, self.name)
         self._t0 = self._rig.clock.now()
         self._k = 0
 

@@ -100,7 +100,10 @@ class SimRig:
         self.air_ul = air_ul
         self.line = SupplyLine(max_kpa=self.config.valve.full_scale_kpa)
         self.stopcock = "pump"  # "pump": syringe to actuator; "reservoir"; "valve"
-        self.daq_channels = {self.config.transducer.channel, self.config.valve.channel}
+        # the simulated chassis: an NI 9215 in slot 1 (transducer on ai0), an AO module in slot 2;
+        # a rig config naming any other channel fails as it would on the bench
+        self.daq_channels = {f"cDAQ1Mod1/ai{i}" for i in range(4)} | {"cDAQ1Mod2/ao0",
+                                                                       "cDAQ1Mod2/ao1"}
         self.daqmx = SimDaqmx(self)
         self._rng = np.random.default_rng(self.noise.seed)
         self._lock = threading.RLock()

@@ -82,3 +82,25 @@ def test_board_frames():
     assert fc.report_version(2, 7) == bytes([0xF9, 2, 7])
     assert fc.report_firmware("AB", 3, 2) == bytes([0xF0, 0x79, 3, 2, 65, 0, 66, 0, 0xF7])
     assert fc.digital_message(1, 0b10000001) == bytes([0x91, 0x01, 0x01])
+
+
+from hypothesis import given, strategies as st  # noqa: E402
+
+
+@given(st.lists(st.integers(-fc.MAX_MAGNITUDE, fc.MAX_MAGNITUDE), min_size=1, max_size=20),
+       st.integers(1, 7))
+def test_parser_is_chunking_invariant(steps, chunk):
+    stream = b"".join(fc.sysex(fc.ACCELSTEPPER, fc.stepper_step(0, n)) + bytes([0xE9, 5, 1])
+                      for n in steps)
+    p = fc.FirmataParser()
+    msgs = []
+    for i in range(0, len(stream), chunk):
+        msgs += p.feed(stream[i:i + chunk])
+    got = [fc.decode_signed(list(m.data[2:7])) for m in msgs if m.kind == fc.START_SYSEX]
+    assert got == steps
+    assert sum(m.kind == fc.ANALOG_MESSAGE for m in msgs) == len(steps)
+
+
+@given(st.floats(1e-6, 80_000, allow_nan=False))
+def test_custom_float_round_trip_property(x):
+    assert fc.decode_float(fc.encode_float(x)) == pytest.approx(x, rel=1e-6)

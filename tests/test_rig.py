@@ -316,3 +316,12 @@ def test_analog_reporting_at_the_sampling_interval():
             rig.clock.sleep(0.005)
         rig.link.sync()
         assert len(seen) >= 10 and all(v == 0.0 for v in seen)
+
+
+def test_rig_check_reports_a_bad_daq_channel():
+    from snapbench.instruments.rig import check
+
+    cfg = builtin_sim()
+    rows = check(replace(cfg, transducer=replace(cfg.transducer, channel="cDAQ9Mod9/ai7")))
+    bad = [r for r in rows if not r[1]]
+    assert bad and bad[0][0] == "transducer" and "channel" in bad[0][2]
