@@ -91,7 +91,8 @@ def encode_float(value: float) -> list[int]:
         exp = math.floor(math.log10(v))
         sig = v / 10.0**exp
         # shift the decimal right while it is not an integer and precision remains
-        while abs(sig - round(sig)) > 1e-9 * max(1.0, sig) and sig * 10 <= MAX_SIGNIFICAND:
+        while (abs(sig - round(sig)) > 1e-9 * max(1.0, sig) and sig * 10 <= MAX_SIGNIFICAND
+               and exp > -11):  # the exponent field cannot go below -11
             sig *= 10
             exp -= 1
         while sig > MAX_SIGNIFICAND:
