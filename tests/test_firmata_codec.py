@@ -103,5 +103,6 @@ def test_parser_is_chunking_invariant(steps, chunk):
 
 @given(st.floats(1e-6, 80_000, allow_nan=False))
 def test_custom_float_round_trip_property(x):
-    # the format's resolution: 23-bit significand, and the exponent stops at -11
-    assert fc.decode_float(fc.encode_float(x)) == pytest.approx(x, rel=1.2e-7 * 10, abs=1e-11)
+    # the format's resolution: the encoder keeps the significand in [2^23 / 10, 2^23), so
+    # truncation costs at most 10 / 2^23 = 1.2e-6 relative, and the exponent stops at -11
+    assert fc.decode_float(fc.encode_float(x)) == pytest.approx(x, rel=10 / 2**23, abs=1e-11)
