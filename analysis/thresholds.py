@@ -10,9 +10,12 @@ the interpolated point where the stroke comes back to the same pressure. Isochor
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from . import _scan
 
 
 class AnalysisError(ValueError):
@@ -60,138 +63,127 @@ def clean(volume, pressure, time=None):
     return v, p, t
 
 
-def split_strokes(volume: np.ndarray, pressure: np.ndarray, *, min_points: int = 5) -> list[Stroke]:
-    """Strokes of monotone volume, in time order; repeated volumes stay with their stroke."""
-    dv = np.diff(volume)
-    span = float(np.ptp(volume))
-    if span <= 0:
-        raise AnalysisError("the volume never changes: cannot split into strokes")
-    tol = 1e-9 * span
-    sign = np.where(dv > tol, 1, np.where(dv < -tol, -1, 0))
-    # carry the last nonzero direction over flat stretches
-    nz = np.flatnonzero(sign)
-    if nz.size == 0:
-        raise AnalysisError("the volume never changes: cannot split into strokes")
-    filled = sign.copy()
-    idx = np.where(sign != 0, np.arange(sign.size), -1)
-    np.maximum.accumulate(idx, out=idx)
-    filled = np.where(idx >= 0, sign[np.maximum(idx, 0)], sign[nz[0]])
-    cuts = np.flatnonzero(np.diff(filled) != 0) + 1
-    bounds = [0, *cuts.tolist(), filled.size]
-    strokes = []
-    for a, b in zip(bounds[:-1], bounds[1:]):
-        sl = slice(a, b + 1)
-        if b + 1 - a < min_points:
-            continue
-        d = "loading" if filled[a] > 0 else "unloading"
-        strokes.append(Stroke(d, volume[sl], pressure[sl], a))
-    return strokes
-
-
-def noise_level(p: np.ndarray) -> float:
-    """Robust noise scale (kPa) from second differences (insensitive to smooth trends)."""
-    if p.size < 4:
-        return 0.0
-    d2 = np.diff(p, 2)
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6))
-
-
-def _smooth(p: np.ndarray, w: int) -> np.ndarray:
-    if w <= 1:
-        return p
-    k = np.ones(w) / w
-    pad = np.pad(p, (w // 2, w - 1 - w // 2), mode="edge")
-    return np.convolve(pad, k, mode="valid")
-
-
-def _quadratic_apex(v: np.ndarray, p: np.ndarray, i: int, half: int) -> tuple[float, float]:
-    """Apex (v, p) of a quadratic fitted to points i-half..i+half (falls back to the point)."""
-    a, b = max(0, i - half), min(p.size, i + half + 1)
-    vv, pp = v[a:b], p[a:b]
-    if vv.size >= 3 and np.ptp(vv) > 0:
-        x0 = vv.mean()
-        scale = np.ptp(vv)
-        c2, c1, c0 = np.polyfit((vv - x0) / scale, pp, 2)
-        if c2 != 0:
-            xa = -c1 / (2 * c2)
-            if -0.6 <= xa <= 0.6:
-                return float(x0 + xa * scale), float(c0 - c1 * c1 / (4 * c2))
-    return float(v[i]), float(p[i])
-
-
-def _jumps(v: np.ndarray, p: np.ndarray, sigma: float, sign: int) -> list[int]:
-    """Indices k where p jumps by > threshold between samples k and k+1 (sign -1: drops)."""
-    dp = np.diff(p) * sign
-    dv = np.abs(np.diff(v))
-    span = float(np.ptp(p)) or 1.0
-    typical = float(np.median(dv[dv > 0])) if np.any(dv > 0) else 1.0
-    thr = max(8 * sigma, 0.04 * span)
-    cand = np.flatnonzero((dp > thr) & (dv <= 3 * typical))
-    # one event per jump: merge neighbours
-    out: list[int] = []
-    for k in cand:
-        if out and k - out[-1] <= 2:
-            if dp[k] > dp[out[-1]]:
-                out[-1] = k
-            continue
-        out.append(int(k))
-    return out
-
-
 FIT_HALF_UL = 6.5  # volume span each side of an extremum for the quadratic fit (µL)
 # chosen from benchmarks/bench_thresholds.py: wider windows bias the asymmetric p_min valley,
 # narrower ones follow the noise; 6.5 µL is 3 points at the paper's 2.1 µL steps
+NOISE_SAMPLES = 8192  # positions the record's noise scale is estimated from (MAD: ±2 %)
+PARALLEL_MIN = 1 << 20  # records at least this long are analysed in pieces on several cores
+_POOL = None
 
 
-def stroke_events(s: Stroke, *, window: int | None = None,
-                  fit_half: int | None = None) -> list[SnapEvent]:
-    """Every snap of one stroke: isobaric extrema and isochoric jumps, in stroke order.
+def _workers() -> int:
+    try:
+        return max(1, min(len(os.sched_getaffinity(0)), 8))
+    except AttributeError:  # not on Linux
+        return max(1, min(os.cpu_count() or 1, 8))
 
-    ``window`` is the smoothing width used to find extrema (points); ``fit_half`` the number of
-    raw points each side of the extremum in the quadratic fit (default: FIT_HALF_UL of volume).
+
+def _pieces(v, tol: float, k: int) -> list[tuple[int, int]]:
+    """k sample ranges (inclusive ends) that meet at turning points, so none splits a stroke."""
+    n = v.size
+    cuts = [0]
+    for c in range(1, k):
+        t = int(_scan.next_turn(v, max(cuts[-1], c * n // k), n - 1, tol))
+        if cuts[-1] < t < n - 1:
+            cuts.append(t)
+    cuts.append(n - 1)
+    return list(zip(cuts[:-1], cuts[1:]))
+
+
+def _scan_pieces(v, p, sigma, tol, fit_half, min_points, events):
+    global _POOL
+    k = _workers() if v.size >= PARALLEL_MIN else 1
+    pieces = _pieces(v, tol, k) if k > 1 else [(0, v.size - 1)]
+
+    def one(piece):
+        return _scan.scan(v, p, piece[0], piece[1], sigma, tol, fit_half, FIT_HALF_UL,
+                          min_points, events)
+
+    if len(pieces) == 1:
+        return one(pieces[0])
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=_workers() - 1, thread_name_prefix="snapbench-scan")
+    # the kernel releases the GIL; this thread takes the first piece itself
+    futures = [_POOL.submit(one, piece) for piece in pieces[1:]]
+    parts = [one(pieces[0])] + [f.result() for f in futures]
+    status = max(s for s, _, _ in parts)
+    if status != _scan.OK:
+        return status, parts[0][1][:0], parts[0][2][:0]
+    offset = 0
+    strokes = []
+    for _, st, ev in parts:
+        st = st.copy()
+        st[:, 3] += offset
+        for col in (5, 6):
+            st[st[:, col] >= 0, col] += offset
+        strokes.append(st)
+        offset += ev.shape[0]
+    return _scan.OK, np.concatenate(strokes), np.concatenate([ev for _, _, ev in parts])
+
+
+def scan(volume, pressure, *, events: bool = True, fit_half: int | None = None,
+         min_points: int = 5):
+    """Strokes and snap events of a record in one compiled pass (see ``_scan``).
+
+    Returns (strokes, events) arrays in the layout of :func:`snapbench.analysis._scan.scan`.
+    ``fit_half`` overrides the quadratic fit's half-width in points (default: FIT_HALF_UL of
+    volume). Non-finite rows are dropped first. Long records are cut at turning points and
+    the pieces analysed on all cores.
     """
-    from scipy.signal import find_peaks
+    v = np.ascontiguousarray(volume, dtype=float)
+    p = np.ascontiguousarray(pressure, dtype=float)
+    if v.shape != p.shape or v.ndim != 1:
+        raise AnalysisError("volume and pressure must be 1-D arrays of the same length")
+    for attempt in range(2):
+        if v.size < 5:
+            raise AnalysisError(f"only {v.size} valid (finite) samples: need at least 5")
+        sigma, vspan = _scan.record_scales(v, p, NOISE_SAMPLES)
+        if vspan <= 0:  # the sampled positions may all sit on one volume
+            vspan = float(np.nanmax(v) - np.nanmin(v)) if np.isfinite(v).any() else 0.0
+        if vspan <= 0:
+            raise AnalysisError("the volume never changes: cannot split into strokes")
+        status, st, ev = _scan_pieces(v, p, sigma, 1e-9 * vspan, fit_half or 0, min_points,
+                                      events)
+        if status == _scan.NONFINITE and attempt == 0:
+            v, p, _ = clean(v, p)
+            continue
+        break
+    if status == _scan.FLAT:
+        raise AnalysisError("the volume never changes: cannot split into strokes")
+    return st, ev
 
-    v, p = s.volume_ul, s.pressure_kpa
-    n = p.size
-    sigma = noise_level(p)
-    loading = s.direction == "loading"
-    sgn = 1 if loading else -1  # maxima on loading, minima on unloading
-    dv_all = np.abs(np.diff(v))
-    step = float(np.median(dv_all[dv_all > 0])) if np.any(dv_all > 0) else 1.0
-    if fit_half is None:
-        fit_half = max(2, int(round(FIT_HALF_UL / step)))
-    w = window or max(3, min(n // 20, 15))
-    q = _smooth(p * sgn, w)
-    span = float(np.ptp(p)) or 1.0
-    prom_min = max(6 * sigma, 0.02 * span)
-    events: list[SnapEvent] = []
-    peaks, props = find_peaks(q, prominence=prom_min)
-    for i, rb in zip(peaks, props["right_bases"]):
-        a, b = max(0, i - w), min(n, i + w + 1)
-        k = a + int(np.argmax(p[a:b] * sgn))
-        va, pa = _quadratic_apex(v, p, k, fit_half)
-        # volume jump: where the stroke comes back to the same pressure after its fall
-        j = int(rb)
-        after = np.flatnonzero((p[j:] * sgn) >= pa * sgn)
-        dv = i_end = None
-        if after.size and j + int(after[0]) > 0:
-            m = j + int(after[0])
-            p0, p1 = p[m - 1], p[m]
-            f = float(np.clip(0.0 if p1 == p0 else (pa - p0) / (p1 - p0), 0, 1))
-            vend = v[m - 1] + f * (v[m] - v[m - 1])
-            dv = float(abs(vend - va))
-            i_end = m - 1 + f
-        events.append(SnapEvent("isobaric", pa, va, dv_ul=dv, i_start=float(k), i_end=i_end))
-    for k in _jumps(v, p, sigma, -sgn):
-        pre = p[max(0, k - 1): k + 1].mean() if k > 0 else p[k]
-        post = p[k + 1: min(n, k + 3)].mean()
-        # the snap happened between samples k and k+1: take the midpoint volume
-        vk = 0.5 * (v[k] + v[k + 1])
-        events.append(SnapEvent("isochoric", float(p[k]), float(vk), dp_kpa=float(post - pre)))
-    events.sort(key=lambda e: (e.volume_ul if loading else -e.volume_ul))
-    s.events = events
-    return events
+
+def _event(row) -> SnapEvent:
+    def opt(x):
+        return None if np.isnan(x) else float(x)
+
+    iso = row[_scan.KIND] == _scan.ISOBARIC
+    return SnapEvent("isobaric" if iso else "isochoric", float(row[_scan.P]), float(row[_scan.V]),
+                     dp_kpa=opt(row[_scan.DP]), dv_ul=opt(row[_scan.DV]),
+                     i_start=opt(row[_scan.I0]), i_end=opt(row[_scan.I1]))
+
+
+def _strokes(v, p, st, ev) -> list[Stroke]:
+    out = []
+    for a, b, d, e0, ne, _, _ in st.tolist():
+        s = Stroke("loading" if d > 0 else "unloading", v[a:b + 1], p[a:b + 1], a,
+                   [_event(r) for r in ev[e0:e0 + ne]])
+        s.events.sort(key=lambda e: e.volume_ul if d > 0 else -e.volume_ul)
+        out.append(s)
+    return out
+
+
+def split_strokes(volume, pressure, *, min_points: int = 5) -> list[Stroke]:
+    """Strokes of monotone volume in time order, with their snap events.
+
+    Repeated volumes stay with their stroke; consecutive strokes share their turning sample.
+    """
+    v = np.ascontiguousarray(volume, dtype=float)
+    p = np.ascontiguousarray(pressure, dtype=float)
+    st, ev = scan(v, p, min_points=min_points)
+    return _strokes(v, p, st, ev)
 
 
 def _sorted(s: Stroke):
@@ -203,14 +195,87 @@ def _at(arr: np.ndarray, i: float) -> float:
     return float(np.interp(i, np.arange(arr.size), arr))
 
 
+_COLUMNS = (  # per-stroke summary column -> cycle key on (loading, unloading) strokes
+    ("p_iso", "p_max_kpa", "p_min_kpa"),
+    ("dv_iso", "dv_pmax_ul", "dv_pmin_ul"),
+    ("v_jump", "v_inflation_ul", "v_deflation_ul"),
+    ("dp_jump", "dp_inflation_kpa", "dp_deflation_kpa"),
+    ("dy", "dy_pmax_mm", "dy_pmin_mm"),
+    ("du", "du_pmax", "du_pmin"),
+)
+
+
+def _ordered(volume, pressure, time):
+    """Rows in time order (sorted only when the time column is not already monotone)."""
+    if time is None:
+        return np.asarray(volume, float), np.asarray(pressure, float)
+    t = np.asarray(time, float)
+    if t.shape == np.shape(volume) and np.all(np.diff(t) >= 0):
+        return np.asarray(volume, float), np.asarray(pressure, float)
+    v, p, _ = clean(volume, pressure, time)
+    return v, p
+
+
+def _stroke_columns(st, ev) -> dict:
+    """First isobaric and first isochoric snap of every stroke, as NaN-padded columns."""
+    t = _scan.stroke_table(st, ev)
+    return {"p_iso": t[:, 0], "dv_iso": t[:, 1], "v_jump": t[:, 2], "dp_jump": t[:, 3]}
+
+
+def _aux_columns(v, p, t, st, ev, aux, cols) -> list[Stroke]:
+    """Stroke and energy of isobaric snaps, and S5.2 isochoric snaps, from simulation series.
+
+    Fills ``cols`` in place and returns the strokes with their events (the S5.2 snaps replace
+    the pressure jumps when a dissipation history is given).
+    """
+    from .dissipation import dissipation_snaps
+
+    strokes = _strokes(v, p, st, ev)
+    for name in ("dy", "du"):
+        if aux["y" if name == "dy" else "allie"] is not None:
+            cols[name] = np.full(len(strokes), np.nan)
+    for n, s in enumerate(strokes):
+        sl = slice(s.start, s.start + s.volume_ul.size)
+        iso = next((e for e in s.events if e.kind == "isobaric"), None)
+        if aux["allvd"] is not None:
+            snaps = dissipation_snaps(
+                s.volume_ul, aux["allvd"][sl], t=None if t is None else t[sl],
+                p=s.pressure_kpa, allie=None if aux["allie"] is None else aux["allie"][sl],
+                p_extreme_index=None if iso is None else int(iso.i_start))
+            s.events = [e for e in s.events if e.kind != "isochoric"] + [
+                SnapEvent("isochoric", float(np.interp(d.v_start_ul, *_sorted(s))),
+                          d.v_start_ul, dp_kpa=d.dp_kpa) for d in snaps]
+            s.events.sort(key=lambda e: e.volume_ul if s.direction == "loading" else -e.volume_ul)
+            first = snaps[0] if snaps else None
+            cols["v_jump"][n] = np.nan if first is None else first.v_start_ul
+            cols["dp_jump"][n] = np.nan if first is None or first.dp_kpa is None else first.dp_kpa
+        if iso is None or iso.i_end is None:
+            continue
+        if aux["y"] is not None:
+            ys = aux["y"][sl]
+            cols["dy"][n] = abs(_at(ys, iso.i_end) - _at(ys, iso.i_start))
+        if aux["allie"] is not None:
+            us = aux["allie"][sl]
+            du_in = _at(us, iso.i_end) - _at(us, iso.i_start)
+            signed_dv = _at(s.volume_ul, iso.i_end) - _at(s.volume_ul, iso.i_start)
+            cols["du"][n] = -du_in + iso.pressure_kpa * signed_dv * 1e-3
+    return strokes
+
+
 def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, allie=None,
-            y=None) -> dict:
+            y=None, per_cycle: str = "dicts", fit_half: int | None = None) -> dict:
     """Thresholds of a PV record with several cycles: averages, spreads and per-cycle values.
 
     Returns kPa and µL: ``p_max_kpa``, ``p_min_kpa``, their standard deviations over cycles,
     ``dv_pmax_ul``, ``dv_pmin_ul``, ``isochoric`` (``v_inflation_ul``, ``v_deflation_ul``,
     ``dp_inflation_kpa``, ``dp_deflation_kpa``) and ``cycles``; with ``events=True`` also
-    ``strokes`` with every snap event.
+    ``strokes`` with every snap event. ``cycles`` is a list of one dict per cycle (None where a
+    value is missing), or with ``per_cycle="columns"`` one array per key (NaN where missing),
+    which skips building thousands of dicts for callers that want the numbers. ``fit_half``
+    overrides the quadratic fit's half-width in points (default: FIT_HALF_UL of volume).
+
+    A cycle starts at each loading stroke (an unloading stroke before the first one makes a
+    cycle of its own); values missing from a cycle are None and left out of the statistics.
 
     With a dissipation history ``allvd`` (simulation results) the isochoric snaps come from the
     dissipation-peak method of S5.2 instead of pressure jumps. With apex displacement ``y``
@@ -218,83 +283,51 @@ def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, al
     released energy ``du_*`` (S5.1: minus the change of internal energy plus the fluid work
     p*ΔV; ALLIE units, p*ΔV taken as kPa*µL = mJ).
     """
-    v0 = np.asarray(volume, float)
-    p0 = np.asarray(pressure, float)
-    extra_series = {"y": y, "allie": allie, "allvd": allvd}
-    aux = {}
-    if any(a is not None for a in extra_series.values()):
-        # auxiliary series must stay aligned with the rows kept: no time sorting here
+    series = {"y": y, "allie": allie, "allvd": allvd}
+    t = None
+    if any(a is not None for a in series.values()):
+        # auxiliary series stay aligned with the rows kept: no time sorting here
+        v0 = np.asarray(volume, float)
+        p0 = np.asarray(pressure, float)
+        if v0.shape != p0.shape or v0.ndim != 1:
+            raise AnalysisError("volume and pressure must be 1-D arrays of the same length")
         ok = np.isfinite(v0) & np.isfinite(p0)
-        for k, a in extra_series.items():
-            if a is None:
-                aux[k] = None
-                continue
-            a = np.asarray(a, float)
-            if a.shape != v0.shape:
-                raise AnalysisError(f"{k} must have one value per volume sample")
-            aux[k] = a[ok]
-        t_aux = None if time is None else np.asarray(time, float)[ok]
-        v, p, _ = clean(v0[ok], p0[ok])
+        aux = {}
+        for k, a in series.items():
+            if a is not None:
+                a = np.asarray(a, float)
+                if a.shape != v0.shape:
+                    raise AnalysisError(f"{k} must have one value per volume sample")
+                a = a[ok]
+            aux[k] = a
+        t = None if time is None else np.asarray(time, float)[ok]
+        v, p = v0[ok], p0[ok]
     else:
-        aux = {"y": None, "allie": None, "allvd": None}
-        t_aux = None
-        v, p, _ = clean(volume, pressure, time)
-    strokes = split_strokes(v, p)
-    if not strokes:
+        aux = None
+        v, p = _ordered(volume, pressure, time)
+    st, ev = scan(v, p, events=events or aux is not None, fit_half=fit_half)
+    v = np.ascontiguousarray(v, float)
+    p = np.ascontiguousarray(p, float)
+    if st.shape[0] == 0:
         raise AnalysisError("no stroke with at least 5 samples")
-    for s in strokes:
-        stroke_events(s)
-        if aux["allvd"] is not None:
-            from .dissipation import dissipation_snaps
+    cols = _stroke_columns(st, ev)
+    strokes = _aux_columns(v, p, t, st, ev, aux, cols) if aux is not None else None
 
-            sl = slice(s.start, s.start + s.volume_ul.size)
-            iso = next((e for e in s.events if e.kind == "isobaric"), None)
-            snaps = dissipation_snaps(
-                s.volume_ul, aux["allvd"][sl], t=None if t_aux is None else t_aux[sl],
-                p=s.pressure_kpa, allie=None if aux["allie"] is None else aux["allie"][sl],
-                p_extreme_index=None if iso is None else int(iso.i_start))
-            s.events = [e for e in s.events if e.kind != "isochoric"] + [
-                SnapEvent("isochoric", float(np.interp(d.v_start_ul, *_sorted(s))),
-                          d.v_start_ul, dp_kpa=d.dp_kpa) for d in snaps]
-            s.events.sort(key=lambda e: e.volume_ul if s.direction == "loading" else -e.volume_ul)
-    cycles = []
-    current: dict = {}
-    for s in strokes:
-        first_iso = next((e for e in s.events if e.kind == "isobaric"), None)
-        first_jump = next((e for e in s.events if e.kind == "isochoric"), None)
-        tag = "pmax" if s.direction == "loading" else "pmin"
-        extra = {}
-        if first_iso is not None and first_iso.i_end is not None:
-            sl = slice(s.start, s.start + s.volume_ul.size)
-            if aux["y"] is not None:
-                ys = aux["y"][sl]
-                extra[f"dy_{tag}_mm"] = abs(_at(ys, first_iso.i_end) - _at(ys, first_iso.i_start))
-            if aux["allie"] is not None:
-                us = aux["allie"][sl]
-                du_in = _at(us, first_iso.i_end) - _at(us, first_iso.i_start)
-                signed_dv = _at(s.volume_ul, first_iso.i_end) - _at(s.volume_ul, first_iso.i_start)
-                extra[f"du_{tag}"] = float(-du_in + first_iso.pressure_kpa * signed_dv * 1e-3)
-        if s.direction == "loading":
-            if current:
-                cycles.append(current)
-            current = {"p_max_kpa": first_iso.pressure_kpa if first_iso else None,
-                       "dv_pmax_ul": first_iso.dv_ul if first_iso else None,
-                       "v_inflation_ul": first_jump.volume_ul if first_jump else None,
-                       "dp_inflation_kpa": first_jump.dp_kpa if first_jump else None, **extra}
-        else:
-            current.update({"p_min_kpa": first_iso.pressure_kpa if first_iso else None,
-                            "dv_pmin_ul": first_iso.dv_ul if first_iso else None,
-                            "v_deflation_ul": first_jump.volume_ul if first_jump else None,
-                            "dp_deflation_kpa": first_jump.dp_kpa if first_jump else None,
-                            **extra})
-    if current:
-        cycles.append(current)
+    present = [c for c in _COLUMNS if c[0] in cols]
+    per_stroke = np.column_stack([cols[c[0]] for c in present])
+    by_cycle = _scan.cycle_table(st[:, 2], per_stroke)
+    k = len(present)
+    table = {}
+    for j, (_, key_load, key_unload) in enumerate(present):
+        table[key_load] = by_cycle[:, j]
+        table[key_unload] = by_cycle[:, k + j]
 
     def stat(key):
-        vals = [c[key] for c in cycles if c.get(key) is not None]
-        if not vals:
+        c = table[key]
+        c = c[~np.isnan(c)]
+        if c.size == 0:
             return None, None
-        return float(np.mean(vals)), float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
+        return float(c.mean()), float(c.std(ddof=1)) if c.size > 1 else 0.0
 
     out = {}
     out["p_max_kpa"], out["p_max_std_kpa"] = stat("p_max_kpa")
@@ -302,16 +335,21 @@ def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, al
     out["dv_pmax_ul"] = stat("dv_pmax_ul")[0]
     out["dv_pmin_ul"] = stat("dv_pmin_ul")[0]
     for key in ("dy_pmax_mm", "dy_pmin_mm", "du_pmax", "du_pmin"):
-        if any(key in c for c in cycles):
+        if key in table:
             out[key] = stat(key)[0]
-    out["isochoric"] = {
-        "v_inflation_ul": stat("v_inflation_ul")[0],
-        "v_deflation_ul": stat("v_deflation_ul")[0],
-        "dp_inflation_kpa": stat("dp_inflation_kpa")[0],
-        "dp_deflation_kpa": stat("dp_deflation_kpa")[0],
-    }
-    out["cycles"] = cycles
+    out["isochoric"] = {k: stat(k)[0] for k in ("v_inflation_ul", "v_deflation_ul",
+                                                 "dp_inflation_kpa", "dp_deflation_kpa")}
+    if per_cycle == "columns":
+        out["cycles"] = table
+    elif per_cycle == "dicts":
+        keys = list(table)
+        cells = [[None if x != x else x for x in table[k].tolist()] for k in keys]
+        out["cycles"] = [dict(zip(keys, row)) for row in zip(*cells)]
+    else:
+        raise ValueError(f"per_cycle must be 'dicts' or 'columns', not {per_cycle!r}")
     if events:
+        if strokes is None:
+            strokes = _strokes(v, p, st, ev)
         out["strokes"] = [
             {"direction": s.direction,
              "events": [{"kind": e.kind, "pressure_kpa": e.pressure_kpa, "volume_ul": e.volume_ul}
@@ -319,3 +357,11 @@ def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, al
             for s in strokes
         ]
     return out
+
+
+def warm_up() -> None:
+    """Compile the analysis kernel now (numba caches it on disk for later processes)."""
+    v = np.concatenate([np.arange(0.0, 100.0, 2.0), np.arange(100.0, 0.0, -2.0)] * 2)
+    p = np.sin(v / 20.0)
+    analyze(v, p)
+    analyze(v, p, events=True, y=v, allie=v)

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 import snapbench.analysis.thresholds as T
+from snapbench.analysis import _scan
 from snapbench.mocks.physics import ActuatorModel, synthetic_curve
 
 CURVE = synthetic_curve(13.29, 4.28)
@@ -30,24 +31,34 @@ def record(step: float, noise: float, seed: int, cycles: int = 5):
     return v, np.round(p / 0.01526) * 0.01526
 
 
+def _smooth(p: np.ndarray, w: int) -> np.ndarray:
+    pad = np.pad(p, (w // 2, w - 1 - w // 2), mode="edge")
+    return np.convolve(pad, np.ones(w) / w, mode="valid")
+
+
 def estimate(v, p, method: str):
-    strokes = T.split_strokes(*T.clean(v, p)[:2])
-    out = {"loading": [], "unloading": []}
-    for s in strokes:
-        if method.startswith("quad"):
-            half = None if method == "quadauto" else int(method[4:])
-            ev = T.stroke_events(s, fit_half=half)
-            iso = [e for e in ev if e.kind == "isobaric"]
-            if iso:
-                out[s.direction].append(iso[0].pressure_kpa)
-            continue
-        sgn = 1 if s.direction == "loading" else -1
-        q = s.pressure_kpa if method == "raw" else T._smooth(s.pressure_kpa, 9)
-        # first extremum: the one before the isochoric jump
-        jumps = T._jumps(s.volume_ul, s.pressure_kpa, T.noise_level(s.pressure_kpa), -sgn)
-        end = jumps[0] + 1 if jumps else q.size
-        out[s.direction].append(float(np.max(q[:end] * sgn) * sgn))
-    return np.mean(out["loading"]), np.mean(out["unloading"])
+    """Mean p_max and p_min over the record's cycles by one extraction method."""
+    if method.startswith("quad"):
+        half = None if method == "quadauto" else int(method[4:])
+        r = T.analyze(v, p, per_cycle="columns", fit_half=half)
+        return r["p_max_kpa"], r["p_min_kpa"]
+    out = {1: [], -1: []}
+    st, ev = T.scan(v, p, events=False)
+    for a, b, d, _, _, _, jump in st.tolist():
+        # the first extremum: the one before the isochoric jump
+        end = a + int(ev[jump, _scan.I0]) + 1 if jump >= 0 else b + 1
+        q = p[a:end] if method == "raw" else _smooth(p[a:b + 1], 9)[:end - a]
+        out[d].append(float(np.max(q * d) * d))
+    return np.mean(out[1]), np.mean(out[-1])
+
+
+def best_of(f, repeats: int = 7) -> float:
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
 
 
 def main() -> None:
@@ -64,17 +75,26 @@ def main() -> None:
                 emax = np.mean([abs(a - TRUE_MAX) / TRUE_MAX for a, _ in est]) * 100
                 emin = np.mean([abs(b - TRUE_MIN) / TRUE_MIN for _, b in est]) * 100
                 print(f"| {step:.2f} | {noise} | {m} | {emax:.3f} | {emin:.3f} | {ms:.1f} |")
-    # throughput
-    v, p = record(2.0833, 0.0035, 0, cycles=13_100)  # 10^7 samples
-    v, p = v[:10_000_000], p[:10_000_000]
-    t0 = time.perf_counter()
-    np.sum(v), np.sum(p)
-    t_np = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    T.analyze(v, p)
-    t_an = time.perf_counter() - t0
-    print(f"\nthroughput, {v.size:.1e} samples: numpy reduction over both arrays {t_np * 1e3:.0f} ms,"
-          f" full analysis {t_an * 1e3:.0f} ms, ratio {t_an / t_np:.1f}")
+    # throughput: the same 10^7 samples, best of 7 for each, interleaved in one run
+    v, p = record(2.0833, 0.0035, 0, cycles=13_100)
+    v, p = v[:10_000_000].copy(), p[:10_000_000].copy()
+    T.analyze(v[:100_000], p[:100_000])  # compiled (or loaded from numba's cache) here
+    t_np = best_of(lambda: (np.sum(v), np.sum(p)))
+    t_cols = best_of(lambda: T.analyze(v, p, per_cycle="columns"))
+    t_dicts = best_of(lambda: T.analyze(v, p), repeats=3)
+    parallel_min = T.PARALLEL_MIN
+    T.PARALLEL_MIN = 1 << 62
+    t_one = best_of(lambda: T.analyze(v, p, per_cycle="columns"))
+    T.PARALLEL_MIN = parallel_min
+    r = T.analyze(v, p, per_cycle="columns")
+    print(f"\nthroughput, {v.size:.0e} samples ({len(r['cycles']['p_max_kpa'])} cycles), "
+          f"time / one numpy reduction pass over both arrays (np.sum(v), np.sum(p)):")
+    print("| analysis | ratio |\n|---|---|")
+    print(f"| thresholds, statistics and per-cycle columns, {T._workers()} cores | "
+          f"{t_cols / t_np:.2f} |")
+    print(f"| the same on one core | {t_one / t_np:.2f} |")
+    print(f"| with the per-cycle values as a list of dicts (the JSON shape) | "
+          f"{t_dicts / t_np:.2f} |")
 
 
 if __name__ == "__main__":

@@ -136,3 +136,68 @@ def interleavings(s_max, s_min):
         pmin = {x: float(v) for (k, x), v in d.items() if k == "min"}
         assert set(pmax) == set(rmax)
         yield pmax, pmin
+
+
+# --- threshold extraction: the scipy formulation the compiled kernel must agree with ---------
+
+def reference_stroke_events(v, p, loading: bool, sigma: float, fit_half_ul: float = 6.5):
+    """Snap events of one stroke by scipy.signal.find_peaks (topographic prominence), a
+    least-squares np.polyfit apex and numpy jump masks: the formulation that
+    ``analysis/_scan.py`` computes in one compiled pass. Returns a list of
+    (kind, pressure, volume, dv or dp) in stroke order. The noise ``sigma`` and the mean step
+    are definitions shared with the kernel (the record's noise scale, |v_end - v_0| / (n - 1)).
+    """
+    import numpy as np
+    from scipy.signal import find_peaks
+
+    v = np.asarray(v, float)
+    p = np.asarray(p, float)
+    n = p.size
+    sgn = 1 if loading else -1
+    step = abs(v[-1] - v[0]) / (n - 1) or 1.0
+    fit_half = max(2, int(round(fit_half_ul / step)))
+    w = max(3, min(n // 20, 15))
+    pad = np.pad(p * sgn, (w // 2, w - 1 - w // 2), mode="edge")
+    q = np.convolve(pad, np.ones(w) / w, mode="valid")
+    span = float(np.ptp(p)) or 1.0
+    prom = max(6 * sigma, 0.02 * span)
+    out = []
+    peaks, props = find_peaks(q, prominence=prom)
+    for i in peaks:
+        a, b = max(0, i - w), min(n, i + w + 1)
+        k = a + int(np.argmax(p[a:b] * sgn))
+        lo, hi = max(0, k - fit_half), min(n, k + fit_half + 1)
+        vv, pp = v[lo:hi], p[lo:hi]
+        va, pa = float(v[k]), float(p[k])
+        if vv.size >= 3 and np.ptp(vv) > 0:
+            x0, scale = vv.mean(), np.ptp(vv)
+            c2, c1, c0 = np.polyfit((vv - x0) / scale, pp, 2)
+            if c2 != 0 and -0.6 <= -c1 / (2 * c2) <= 0.6:
+                va, pa = float(x0 + -c1 / (2 * c2) * scale), float(c0 - c1 * c1 / (4 * c2))
+        # the volume jump ends where the stroke first comes back to pa after its fall, the
+        # fall being where the smoothed signal first drops prom below the peak
+        fall = i + int(np.flatnonzero(q[i:] < q[i] - prom)[0])
+        after = np.flatnonzero((p[fall:] * sgn) >= pa * sgn)
+        dv = None
+        if after.size:
+            m = fall + int(after[0])
+            p0, p1 = p[m - 1], p[m]
+            f = float(np.clip(0.0 if p1 == p0 else (pa - p0) / (p1 - p0), 0, 1))
+            dv = abs(v[m - 1] + f * (v[m] - v[m - 1]) - va)
+        out.append(("isobaric", pa, va, dv))
+    dp = np.diff(p) * -sgn
+    thr = max(8 * sigma, 0.04 * span)
+    cand = np.flatnonzero((dp > thr) & (np.abs(np.diff(v)) <= 3 * step))
+    jumps: list[int] = []
+    for k in cand:
+        if jumps and k - jumps[-1] <= 2:
+            if dp[k] > dp[jumps[-1]]:
+                jumps[-1] = int(k)
+            continue
+        jumps.append(int(k))
+    for k in jumps:
+        pre = p[max(0, k - 1): k + 1].mean() if k > 0 else p[k]
+        post = p[k + 1: min(n, k + 3)].mean()
+        out.append(("isochoric", float(p[k]), float(0.5 * (v[k] + v[k + 1])), float(post - pre)))
+    out.sort(key=lambda e: e[2] * sgn)
+    return out

@@ -203,3 +203,83 @@ def test_statistics_over_actuators(tmp_path):
     o = d["over_actuators"]
     assert o["p_max_kpa"] == pytest.approx(13.3, rel=1e-3)
     assert o["p_max_std_kpa"] == pytest.approx(0.3, rel=0.01)
+
+
+@pytest.mark.parametrize("folds,step,noise,quant,seed", [
+    (1, STEP, 0.0, 0.0, 0), (1, STEP, 0.0035, 0.01526, 1), (1, 8.333, 0.03, 0.0, 2),
+    (2, STEP, 0.01, 0.0, 3), (3, STEP, 0.0035, 0.01526, 4), (3, 4.0, 0.02, 0.0, 5),
+])
+def test_kernel_matches_the_scipy_reference(folds, step, noise, quant, seed):
+    """Every event of every stroke, against find_peaks/polyfit/numpy masks (tests/oracles)."""
+    from oracles import reference_stroke_events
+
+    from snapbench.analysis import _scan
+    from snapbench.analysis.thresholds import NOISE_SAMPLES, split_strokes
+
+    v, p = record(cycles=3, step=step, noise=noise, quant=quant, seed=seed,
+                  curve=synthetic_curve(13.29, 4.28, folds=folds))
+    sigma, _ = _scan.record_scales(v, p, NOISE_SAMPLES)
+    strokes = split_strokes(v, p)
+    assert len(strokes) == 6
+    n_events = 0
+    for s in strokes:
+        ref = reference_stroke_events(s.volume_ul, s.pressure_kpa, s.direction == "loading",
+                                      sigma)
+        got = [(e.kind, e.pressure_kpa, e.volume_ul,
+                e.dv_ul if e.kind == "isobaric" else e.dp_kpa) for e in s.events]
+        assert [g[0] for g in got] == [r[0] for r in ref]
+        for g, r in zip(got, ref):
+            assert g[1] == pytest.approx(r[1], rel=1e-9, abs=1e-9)
+            assert g[2] == pytest.approx(r[2], rel=1e-9, abs=1e-9)
+            assert (g[3] is None) == (r[3] is None)
+            if r[3] is not None:
+                assert g[3] == pytest.approx(r[3], rel=1e-7, abs=1e-7)
+        n_events += len(got)
+    assert n_events >= 6 * folds  # the comparison saw the snaps
+
+
+def test_pieces_on_several_cores_give_the_single_pass_result(monkeypatch):
+    import snapbench.analysis.thresholds as T
+
+    v, p = record(cycles=40, noise=0.0035, quant=0.01526)
+    one = T.analyze(v, p, events=True)
+    monkeypatch.setattr(T, "PARALLEL_MIN", 1000)
+    monkeypatch.setattr(T, "_workers", lambda: 3)
+    assert T._pieces(v, 1e-6, 3)[0][0] == 0 and len(T._pieces(v, 1e-6, 3)) == 3
+    assert T.analyze(v, p, events=True) == one
+
+
+def test_non_finite_samples_anywhere_are_dropped():
+    v, p = record(cycles=3)
+    for where in (0, 100, 401, v.size - 1):
+        for bad in (np.nan, np.inf):
+            vv, pp = v.copy(), p.copy()
+            vv[where] = bad
+            check(analyze(vv, pp))
+            vv, pp = v.copy(), p.copy()
+            pp[where] = bad
+            check(analyze(vv, pp))
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_kernel_matches_the_reference_on_random_wiggles(seed):
+    """Random smooth signals have peaks of every prominence, some right at the threshold."""
+    from oracles import reference_stroke_events
+
+    from snapbench.analysis import _scan
+    from snapbench.analysis.thresholds import NOISE_SAMPLES, split_strokes
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(40, 900))
+    x = np.linspace(0, 1, n)
+    wig = sum(rng.normal(0, 1 / (k + 1)) * np.sin(2 * np.pi * (k + 1) * x + rng.uniform(0, 6))
+              for k in range(12))
+    p = 5 + wig + rng.normal(0, rng.choice([0, 0.002, 0.02]), n)
+    up = rng.choice([True, False])
+    v = np.linspace(0, 800, n) if up else np.linspace(800, 0, n)
+    (s,) = split_strokes(v, p)
+    ref = reference_stroke_events(v, p, up, _scan.record_scales(v, p, NOISE_SAMPLES)[0])
+    got = [(e.kind, e.pressure_kpa, e.volume_ul) for e in s.events]
+    assert [g[0] for g in got] == [r[0] for r in ref]
+    for g, r in zip(got, ref):
+        assert g[1:] == pytest.approx(r[1:3], rel=1e-9, abs=1e-9)
