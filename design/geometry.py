@@ -1,0 +1,143 @@
+"""Actuator cross-section (S1, Fig. S1) and its structured quadrilateral mesh.
+
+Lengths in mm, angles in degrees, (r, z) with z along the axis. The cavity is bounded by the
+inner face of a cylindrical wall (radius r_o, clamped at its base z = 0), the underside of a
+conical shell that hangs from the top of the wall at angle theta_s (retracted state), the
+underside of a flat central cap of radius r_i, and the base plane (the supply side, open; a deep
+cone may reach below it, as into the clamp's bore).
+
+Table S1 is not in the paper's text; the fixed dimensions below are ours (``docs/shell-model.md``
+says how they were chosen, once, for the whole grid). The hinges are meshed as sharp mitred
+joints: the fillet radii rho_i and rho_o enter only the thickness limit of eq. 1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+class GeometryError(ValueError):
+    """An actuator geometry that cannot be built; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class Geometry:
+    theta_deg: float  # cone angle theta_s to the horizontal
+    ts_mm: float  # shell thickness t_s
+    ro_mm: float = 10.0  # cavity radius at the wall, r_o
+    ri_mm: float = 2.0  # cap radius at the cone's mid-surface, r_i
+    hw_over_ro: float = 0.50  # wall height h_w / r_o (Table S1, ours)
+    tw_over_ro: float = 0.15  # wall thickness t_w / r_o (Table S1, ours)
+    rho_i_over_ro: float = 0.05  # inner fillet radius (eq. 1 only)
+    rho_o_over_ro: float = 0.15  # outer fillet radius (eq. 1 only)
+
+    def __post_init__(self):
+        for name in ("theta_deg", "ts_mm", "ro_mm", "ri_mm", "hw_over_ro", "tw_over_ro",
+                     "rho_i_over_ro", "rho_o_over_ro"):
+            x = getattr(self, name)
+            if not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise GeometryError(f"{name} must be a finite number, got {x!r}")
+        if not 5.0 <= self.theta_deg <= 75.0:
+            raise GeometryError(f"theta_s = {self.theta_deg} deg is outside 5..75 deg")
+        if self.ro_mm <= 0 or self.ts_mm <= 0:
+            raise GeometryError("r_o and t_s must be positive")
+        if not 0 < self.ri_mm < 0.8 * self.ro_mm:
+            raise GeometryError(f"r_i = {self.ri_mm} mm must lie in (0, 0.8 r_o)")
+        if self.ts_mm > self.ts_limit_mm:
+            raise GeometryError(
+                f"t_s = {self.ts_mm:.4g} mm (t_s/r_o = {self.ts_mm / self.ro_mm:.4g}) exceeds the "
+                f"eq. 1 limit rho_o - rho_i + r_i sin(theta)/(1 - cos(theta)) = "
+                f"{self.ts_limit_mm:.4g} mm at theta_s = {self.theta_deg} deg")
+
+    @property
+    def ts_limit_mm(self) -> float:
+        """Eq. 1: the largest t_s the parametrisation allows."""
+        th = math.radians(self.theta_deg)
+        return (self.rho_o_over_ro - self.rho_i_over_ro) * self.ro_mm + \
+            self.ri_mm * math.sin(th) / (1 - math.cos(th))
+
+    @property
+    def hw_mm(self) -> float:
+        return self.hw_over_ro * self.ro_mm
+
+    @property
+    def tw_mm(self) -> float:
+        return self.tw_over_ro * self.ro_mm
+
+    @property
+    def cone_height_mm(self) -> float:
+        """Axial depth of the cone's mid-surface from r_o to r_i."""
+        return (self.ro_mm - self.ri_mm) * math.tan(math.radians(self.theta_deg))
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _block(p00, p10, p11, p01, nu, nv):
+    """Structured quad block: bilinear map of four corners, nu x nv cells."""
+    p00, p10, p11, p01 = map(np.asarray, (p00, p10, p11, p01))
+    s, t = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1))
+    s, t = s[..., None], t[..., None]
+    pts = ((1 - s) * (1 - t) * p00 + s * (1 - t) * p10 + s * t * p11 + (1 - s) * t * p01)
+    idx = np.arange((nu + 1) * (nv + 1)).reshape(nv + 1, nu + 1)
+    cells = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1)
+    return pts.reshape(-1, 2), cells.reshape(-1, 4)
+
+
+def _merge(blocks, tol):
+    from scipy.spatial import cKDTree
+
+    pts = np.vstack([b[0] for b in blocks])
+    offsets = np.cumsum([0] + [len(b[0]) for b in blocks[:-1]])
+    cells = np.vstack([b[1] + o for b, o in zip(blocks, offsets)])
+    rep = np.arange(len(pts))
+    for i, j in sorted(map(tuple, cKDTree(pts).query_pairs(tol, output_type="ndarray"))):
+        rep[max(i, j)] = rep[min(i, j)]
+    for k in range(len(rep)):
+        while rep[rep[k]] != rep[k]:
+            rep[k] = rep[rep[k]]
+    uniq, inv = np.unique(rep, return_inverse=True)
+    return pts[uniq], inv[cells]
+
+
+@dataclass
+class Mesh:
+    points: np.ndarray  # (r, z) of the corner nodes, mm
+    cells: np.ndarray  # quads, counter-clockwise in (r, z)
+    landmarks: dict  # named coordinates used by the solver (mm)
+
+
+def mesh(g: Geometry, *, n_thick: int = 4, aspect: float = 1.5) -> Mesh:
+    """Quadrilateral mesh with ``n_thick`` elements across the shell and elements about
+    ``aspect`` times as long as they are thick along it; the wall gets as many across its
+    thickness as needed for square-ish elements."""
+    if n_thick < 1:
+        raise GeometryError("n_thick must be at least 1")
+    th = math.radians(g.theta_deg)
+    ro, ri, ts = g.ro_mm, g.ri_mm, g.ts_mm
+    tv = ts / math.cos(th)  # vertical extent of the cone's cross-section
+    tn = math.tan(th)
+    hw, tw = g.hw_mm, g.tw_mm
+    zcm = hw - tv / 2 - (ro - ri) * tn  # cap mid-surface
+    zct, zcb = zcm + ts / 2, zcm - ts / 2
+    ru = ro - (hw - zct) / tn  # upper mitre point (cap top / cone top)
+    rl = ro - (hw - tv - zcb) / tn  # lower mitre point (cap bottom / cone bottom)
+    zw = hw - tv  # where the cone's underside meets the wall
+    h = ts / n_thick
+    cone_len = math.hypot(ro - rl, zw - zcb)
+    n_cone = max(6, math.ceil(cone_len / (aspect * h)))
+    n_cap = max(2, math.ceil(rl / (aspect * h)))
+    n_tw = max(2, math.ceil(tw / (1.2 * h)))
+    n_wall = max(2, math.ceil(zw / (aspect * tw / n_tw)))
+    blocks = [
+        _block((0, zcb), (rl, zcb), (ru, zct), (0, zct), n_cap, n_thick),
+        _block((rl, zcb), (ro, zw), (ro, hw), (ru, zct), n_cone, n_thick),
+        _block((ro, zw), (ro + tw, zw), (ro + tw, hw), (ro, hw), n_tw, n_thick),
+        _block((ro, 0), (ro + tw, 0), (ro + tw, zw), (ro, zw), n_tw, n_wall),
+    ]
+    pts, cells = _merge(blocks, 1e-9 * ro)
+    return Mesh(pts, cells, dict(zcb=zcb, zct=zct, rl=rl, ru=ru, zw=zw, tn=tn, ro=ro, hw=hw,
+                                 n_cone=n_cone, n_cap=n_cap, n_tw=n_tw, n_wall=n_wall))

@@ -1,0 +1,450 @@
+"""Axisymmetric finite-element model of the conical-shell actuator (S4), volume controlled.
+
+felupe supplies the continuum: axisymmetric biquadratic (Q9) elements with a mixed u-p
+formulation of a nearly incompressible neo-Hookean (or Ogden) solid, and a follower pressure on
+the cavity. On top of it we solve the volume-controlled problem: the cavity volume V is
+prescribed and the pressure p is its Lagrange multiplier, so p_max and p_min are ordinary
+extrema of p(V) rather than the limit points that defeat pressure control. The path is traced
+by pseudo-arclength continuation in (u, p, V) with a tangent predictor and an orientation
+check, so it also passes the turning points in V (the isochoric snaps, where a volume-controlled
+experiment jumps). Every point is an equilibrium to a stated residual tolerance.
+
+Units: mm, kPa, mm^3 (= µL). Results are returned normalised: p/G, V/r_o^3, y/r_o.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .geometry import Geometry, GeometryError, mesh
+
+MODEL_VERSION = "shell-1"  # bump when a change alters results (the study cache keys on it)
+
+
+class SolverError(RuntimeError):
+    """The path could not be traced; the message says where and why."""
+
+
+@dataclass(frozen=True)
+class Material:
+    """Initial shear modulus G (kPa) and the model: neo-Hooke, or Ogden (eq. 5) with
+    coefficients mu_k (kPa) and alpha_k; bulk modulus = bulk_ratio * G (near incompressible)."""
+
+    g_kpa: float = 1.0
+    model: str = "neo-hooke"
+    ogden_mu: tuple = ()
+    ogden_alpha: tuple = ()
+    bulk_ratio: float = 5000.0
+
+    def umat(self):
+        import felupe as fem
+
+        if self.model == "neo-hooke":
+            return fem.NeoHooke(mu=self.g_kpa)
+        if self.model == "ogden":
+            if not self.ogden_mu or len(self.ogden_mu) != len(self.ogden_alpha):
+                raise GeometryError("Ogden needs as many mu_k as alpha_k")
+            return fem.Hyperelastic(fem.ogden, mu=list(self.ogden_mu),
+                                    alpha=list(self.ogden_alpha))
+        raise GeometryError(f"unknown material model {self.model!r}: neo-hooke or ogden")
+
+
+@dataclass
+class Curve:
+    """A simulated volume-controlled cycle: inflation and deflation strokes (added volume)."""
+
+    geometry: Geometry
+    material: Material
+    infl: dict  # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (mJ) along the inflation stroke
+    defl: dict  # the same along the deflation stroke, from the largest volume back to zero
+    v0: float  # cavity volume of the stress-free state, mm^3
+    v_snap_infl: float | None  # isochoric threshold on inflation (turning point in V), mm^3
+    v_snap_defl: float | None  # ... on deflation
+    closure_error: float  # |p| / G and |V| / r_o^3 left when deflation is back at V = 0
+    seconds: float
+    steps: int
+    newton: int
+    notes: list = field(default_factory=list)
+
+
+class ShellModel:
+    """One actuator geometry on one mesh, ready to trace."""
+
+    def __init__(self, g: Geometry, material: Material = Material(), *, n_thick: int = 4,
+                 aspect: float = 1.5):
+        import felupe as fem
+
+        self.g, self.material = g, material
+        m = mesh(g, n_thick=n_thick, aspect=aspect)
+        self.landmarks = m.landmarks
+        # felupe's axisymmetric fields take x_1 as the axis and x_2 as the radius: swap (r, z)
+        # and reverse the node order to keep the cells counter-clockwise
+        fm = fem.Mesh(m.points[:, ::-1].copy(), m.cells[:, ::-1].copy(), "quad")
+        fm = fm.add_midpoints_edges().add_midpoints_faces()
+        self.fmesh = fm
+        region = fem.RegionBiQuadraticQuad(fm)
+        self.u = fem.FieldAxisymmetric(region, dim=2)
+        self.field = fem.FieldContainer([self.u])
+        rz = fm.points[:, ::-1]
+        self.rz = rz
+        tol = 1e-9 * g.ro_mm
+        base = (np.abs(rz[:, 1]) < tol) & (rz[:, 0] > g.ro_mm - tol)
+        axis = np.abs(rz[:, 0]) < tol
+        bounds = {"base": fem.Boundary(self.u, mask=base),
+                  "axis": fem.Boundary(self.u, mask=axis, skip=(1, 0))}  # u_r = 0 on the axis
+        self.dof0, self.dof1 = fem.dof.partition(self.field, bounds)
+        self.solid = fem.SolidBodyNearlyIncompressible(
+            material.umat(), self.field, bulk=material.bulk_ratio * material.g_kpa)
+        inner = self._inner_boundary(rz)
+        self.path_nodes = inner
+        mask = np.zeros(len(rz), bool)
+        mask[inner] = True
+        rp = fem.RegionBiQuadraticQuadBoundary(fm, mask=mask, ensure_3d=True)
+        self.field_p = fem.FieldContainer([fem.FieldAxisymmetric(rp, dim=2)])
+        self.pressure = fem.SolidBodyPressure(self.field_p)
+        top = axis & (np.abs(rz[:, 1] - m.landmarks["zct"]) < tol)
+        self.apex = int(np.flatnonzero(top)[0])
+        self.n = self.dof1.size
+        self.njac = 0
+        self._fem = fem
+
+    def _inner_boundary(self, rz):
+        """Cavity boundary nodes in order: wall (upwards), cone (inwards), cap (to the axis)."""
+        L = self.landmarks
+        tol = 1e-7 * self.g.ro_mm
+        r, z = rz[:, 0], rz[:, 1]
+        wall = np.flatnonzero((np.abs(r - L["ro"]) < tol) & (z <= L["zw"] + tol))
+        zline = L["zw"] - (L["ro"] - r) * L["tn"]
+        cone = np.flatnonzero((np.abs(z - zline) < tol) & (r >= L["rl"] - tol))
+        cap = np.flatnonzero((np.abs(z - L["zcb"]) < tol) & (r <= L["rl"] + tol))
+        wall = wall[np.argsort(z[wall])]
+        cone = cone[np.argsort(-r[cone])]
+        cap = cap[np.argsort(-r[cap])]
+        return np.concatenate([wall, cone[1:], cap[1:]])
+
+    # --- state ---------------------------------------------------------------------------
+    def _set(self, x: np.ndarray) -> None:
+        self.u.values.ravel()[self.dof1] = x
+        # SolidBodyNearlyIncompressible linearises its element pressure and volume ratio about
+        # the state it last evaluated; reset that to this state, so that the residual is a
+        # function of u alone (a continuation visits states out of order)
+        st = self.solid.results.state
+        st.u[:] = self.u.values
+        st.F = self.field.extract()
+
+    def residual(self, x: np.ndarray, p: float) -> np.ndarray:
+        """Out-of-balance force of the free dofs at displacement x and pressure p (kPa)."""
+        self._set(x)
+        self.pressure.update(p)
+        r = self._fem.tools.fun([self.solid, self.pressure], self.field)
+        return np.asarray(r).ravel()[self.dof1]
+
+    def tangent(self, x: np.ndarray, p: float):
+        """(dR/du, dR/dp, dV/du) at the state last passed to :meth:`residual`."""
+        self.pressure.update(p)
+        K = self._fem.tools.jac([self.solid, self.pressure], self.field).tocsr()
+        self.njac += 1
+        g = self.load_vector()
+        return K[self.dof1][:, self.dof1], -g, g
+
+    def load_vector(self) -> np.ndarray:
+        """d(work of a unit pressure)/du = dV/du (virtual work), free dofs."""
+        self.pressure.update(1.0)
+        f = self.pressure.assemble.vector(field=self.field_p)
+        f = np.asarray(f.todense()).ravel() * self.pressure.assemble.multiplier
+        return -f[self.dof1]
+
+    def volume(self, x: np.ndarray | None = None) -> float:
+        """Cavity volume (mm^3): V = integral of pi r^2 dz along the deformed inner boundary,
+        exact for the quadratic element edges (3-point Gauss)."""
+        if x is not None:
+            self.u.values.ravel()[self.dof1] = x
+        X = self.fmesh.points + self.u.values  # (z, r)
+        r, z = X[self.path_nodes, 1], X[self.path_nodes, 0]
+        ra, rm, rb = r[0:-2:2], r[1:-1:2], r[2::2]
+        za, zm, zb = z[0:-2:2], z[1:-1:2], z[2::2]
+        vol = 0.0
+        for xi, w in ((-math.sqrt(0.6), 5 / 9), (0.0, 8 / 9), (math.sqrt(0.6), 5 / 9)):
+            n0, n1, n2 = xi * (xi - 1) / 2, 1 - xi * xi, xi * (xi + 1) / 2
+            d0, d1, d2 = xi - 0.5, -2 * xi, xi + 0.5
+            rr = n0 * ra + n1 * rm + n2 * rb
+            dz = d0 * za + d1 * zm + d2 * zb
+            vol += w * float(np.sum(np.pi * rr * rr * dz))
+        return vol
+
+    def apex_y(self) -> float:
+        """Axial displacement of the cap's top on the axis (mm)."""
+        return float(self.u.values[self.apex, 0])
+
+
+def _solve_bordered(K, fp, g, c, rhs):
+    """Solve [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs.
+
+    K is factorised once (sparse LU) and the two border rows are eliminated (Keller's bordering
+    algorithm); K alone is singular only exactly at a pressure extremum, where the full bordered
+    matrix is factorised instead.
+    """
+    n = K.shape[0]
+    try:
+        lu = spla.splu(K.tocsc())
+        a = lu.solve(np.column_stack([fp, rhs[:n]]))
+        # du = b - a * dp ; rows 2, 3 give a 2x2 system in (dp, dv)
+        ga, gb = g @ a[:, 0], g @ a[:, 1]
+        ca, cb = c[:n] @ a[:, 0], c[:n] @ a[:, 1]
+        M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
+        r2 = np.array([rhs[n] - gb, rhs[n + 1] - cb])
+        if np.linalg.cond(M) < 1e12 and np.all(np.isfinite(a)):
+            dp, dv = np.linalg.solve(M, r2)
+            return np.r_[a[:, 1] - a[:, 0] * dp, dp, dv]
+    except RuntimeError:  # K exactly singular
+        pass
+    A = sp.bmat([[K, sp.csr_matrix(fp[:, None]), None],
+                 [sp.csr_matrix(g[None, :]), None, sp.csr_matrix([[-1.0]])],
+                 [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
+                  sp.csr_matrix([[c[n + 1]]])]], format="csc")
+    return spla.splu(A).solve(rhs)
+
+
+@dataclass
+class _State:
+    x: np.ndarray
+    p: float
+    v: float  # absolute cavity volume
+
+
+class _Tracer:
+    """Pseudo-arclength continuation and damped snaps on one model (counts its work)."""
+
+    def __init__(self, model: ShellModel, ds_volume: float, tol: float, max_iter: int):
+        self.m = model
+        g = model.g
+        self.G = model.material.g_kpa
+        self.ro3 = g.ro_mm ** 3
+        self.force = self.G * g.ro_mm ** 2
+        n = self.n = model.n
+        self.w = np.ones(n + 2)
+        self.w[:n] = 1.0 / (g.ro_mm * math.sqrt(n))
+        self.w[n] = 1.0 / (0.05 * self.G)
+        self.w[n + 1] = 1.0 / self.ro3
+        self.ds_max = ds_volume
+        self.tol = tol
+        self.max_iter = max_iter
+        self.steps = 0
+        self.newton = 0
+
+    def _err(self, R, c1):
+        return max(np.linalg.norm(R, np.inf) / self.force, abs(c1) / self.ro3)
+
+    def tangent(self, s: _State, direction: float) -> np.ndarray:
+        """Unit tangent at s (weighted norm) whose volume component has the sign given."""
+        m, n = self.m, self.n
+        m.residual(s.x, s.p)
+        K, fp, g = m.tangent(s.x, s.p)
+        c = np.zeros(n + 2)
+        c[n + 1] = 1.0
+        t = _solve_bordered(K, fp, g, c, np.r_[np.zeros(n), 0.0, direction])
+        return t / np.linalg.norm(t * self.w)
+
+    def segment(self, s: _State, tan: np.ndarray, stop, max_steps: int, record):
+        """Follow the path from s along tan until stop(state, tangent) is true or the volume
+        turns (returns the state, its tangent and whether it ended at a turning point)."""
+        m, n, w = self.m, self.n, self.w
+        ds = 0.5 * self.ds_max
+        for _ in range(max_steps):
+            self.steps += 1
+            xs = np.r_[s.x, s.p, s.v]
+            for _attempt in range(16):
+                trial = xs + ds * tan
+                xi, pi, vi = trial[:n].copy(), trial[n], trial[n + 1]
+                cw = tan * w * w
+                ok = False
+                its = 0
+                for its in range(1, self.max_iter + 1):
+                    R = m.residual(xi, pi)
+                    if not np.all(np.isfinite(R)):
+                        break  # an element turned inside out: retry with a shorter step
+                    c1 = m.volume(xi) - vi
+                    c2 = float(np.dot(cw, np.r_[xi, pi, vi] - xs)) - ds
+                    if max(self._err(R, c1), abs(c2)) < self.tol:
+                        ok = True
+                        break
+                    K, fp, g = m.tangent(xi, pi)
+                    try:
+                        d = _solve_bordered(K, fp, g, cw, -np.r_[R, c1, c2])
+                    except RuntimeError:
+                        break
+                    if not np.all(np.isfinite(d)):
+                        break
+                    xi += d[:n]
+                    pi += d[n]
+                    vi += d[n + 1]
+                self.newton += its
+                if ok:
+                    break
+                ds *= 0.5
+                if ds < 1e-7:
+                    raise SolverError(
+                        f"no convergence at V/r_o^3 = {s.v / self.ro3:.4f} (absolute), "
+                        f"p/G = {s.p / self.G:.4f}: the step size fell below 1e-7")
+            new = np.r_[xi, pi, vi] - xs
+            new /= np.linalg.norm(new * w)
+            turned = np.sign(new[n + 1]) != np.sign(tan[n + 1])
+            s = _State(xi, pi, vi)
+            if turned:
+                return s, new, True
+            record(s)
+            tan = new
+            if stop(s, tan):
+                return s, tan, False
+            ds = min(self.ds_max, ds * (1.6 if its <= 4 else (1.0 if its <= 6 else 0.5)))
+        raise SolverError(f"segment not complete after {max_steps} steps "
+                          f"(p/G = {s.p / self.G:.4f})")
+
+    def snap(self, s: _State, v_target: float, iterations: int = 600) -> _State:
+        """Equilibrium at volume v_target reached from s by pseudo-transient continuation: the
+        quasi-static picture of an isochoric snap, the shell moving at constant volume until
+        it rests on another branch. Each step solves (K + lam I) du = -R with the volume held,
+        lam shrinking as the residual falls (switched evolution relaxation), so it starts as
+        a damped descent and ends as Newton's method."""
+        m, n = self.m, self.n
+        x, p = s.x.copy(), s.p
+        R = m.residual(x, p)
+        c1 = m.volume(x) - v_target
+        K, fp, g = m.tangent(x, p)
+        dmax = abs(K.diagonal()).max()
+        lam = 0.1 * dmax
+        I = sp.identity(n, format="csr")
+        c = np.r_[np.zeros(n), 0.0, 1.0]
+        rn = np.linalg.norm(R)
+        for _ in range(iterations):
+            self.newton += 1
+            try:
+                d = _solve_bordered(K + lam * I, fp, g, c, -np.r_[R, c1, 0.0])
+            except RuntimeError:
+                lam *= 4
+                continue
+            xt, pt = x + d[:n], p + d[n]
+            Rt = m.residual(xt, pt)
+            if not np.all(np.isfinite(Rt)) or not np.all(np.isfinite(d)):
+                m.residual(x, p)
+                lam = min(4 * lam, 1e4 * dmax)
+                continue
+            x, p, R = xt, pt, Rt
+            c1 = m.volume(x) - v_target
+            rt = np.linalg.norm(R)
+            lam = float(np.clip(lam * rt / max(rn, 1e-300), 1e-14 * dmax, 1e4 * dmax))
+            rn = rt
+            if self._err(R, c1) < self.tol:
+                return _State(x, p, v_target)
+            K, fp, g = m.tangent(x, p)
+        raise SolverError(f"the snap at V = {v_target:.4g} mm^3 found no equilibrium "
+                          f"(residual {self._err(R, c1):.2e} after {iterations} damped "
+                          "iterations)")
+
+
+def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
+             max_iter: int = 8, max_steps: int = 1500, snap_iterations: int = 150) -> Curve:
+    """The volume-controlled cycle of S3.2 in the model.
+
+    Inflation is traced by pseudo-arclength continuation from the stress-free state until the
+    volume turns (the isochoric snap on inflation) or 3 r_o^3 have been added. At a turning
+    point the stroke must leave the branch: at a volume just past it, a pseudo-transient
+    iteration looks for where the shell comes to rest. When it finds that state, inflation goes
+    on from it, and deflation is traced back the same way to zero added volume (the pressure
+    and volume left there are the closure error). When it does not within
+    ``snap_iterations`` (the everted state lies far away along a flat energy valley, and the
+    damped iteration creeps), the curve ends at the turning point: p_min and the deflation
+    stroke are then missing, and ``notes`` says so.
+    """
+    t0 = time.perf_counter()
+    T = _Tracer(model, ds_volume, tol, max_iter)
+    ro3, G = T.ro3, T.G
+    x = np.zeros(model.n)
+    v0 = model.volume(x)
+    rows = {"infl": [(0.0, 0.0, 0.0)], "defl": []}
+    notes: list = []
+
+    def rec(name):
+        return lambda s: rows[name].append((s.p, s.v - v0, model.apex_y()))
+
+    s = _State(x, 0.0, v0)
+    tan = T.tangent(s, +1.0)
+    s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v0 + 3.0 * ro3, max_steps,
+                               rec("infl"))
+    v_snap_up = s.v - v0 if turned else None
+    v_snap_down = None
+    closure = float("nan")
+    everted = None
+    if turned:
+        try:
+            everted = T.snap(s, s.v + 0.005 * ro3, snap_iterations)
+        except SolverError as e:
+            notes.append(f"isochoric snap on inflation at V/r_o^3 = {v_snap_up / ro3:.4f}: {e}; "
+                         "the deflation stroke and p_min are not traced")
+    else:
+        notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap")
+    if everted is not None:
+        s = everted
+        rows["infl"].append((s.p, s.v - v0, model.apex_y()))
+        v_end = s.v + 0.15 * ro3
+        tan = T.tangent(s, +1.0)
+        s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v_end, max_steps, rec("infl"))
+        rows["defl"].append(rows["infl"][-1])
+        while True:
+            tan = T.tangent(s, -1.0)
+            s, tan, turned = T.segment(s, tan, lambda st, t: st.v <= v0, max_steps, rec("defl"))
+            if not turned:
+                break
+            if v_snap_down is None:
+                v_snap_down = s.v - v0
+            s = T.snap(s, s.v - 0.005 * ro3, snap_iterations)
+            rows["defl"].append((s.p, s.v - v0, model.apex_y()))
+        d = rows["defl"]
+        if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
+            a, b = d[-2], d[-1]
+            f = a[1] / (a[1] - b[1])
+            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(3))
+        closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
+    out = {}
+    for name, r in rows.items():
+        arr = np.array(r, dtype=float).reshape(-1, 3)
+        p, v = arr[:, 0], arr[:, 1]
+        u = np.r_[0.0, np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(v))] if p.size else p
+        out[name] = {"p": p, "v": v, "y": arr[:, 2], "u": u}
+    if out["defl"]["u"].size:
+        out["defl"]["u"] = out["defl"]["u"] + out["infl"]["u"][-1]
+    return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
+                 closure, time.perf_counter() - t0, T.steps, T.newton, notes)
+
+
+def thresholds(c: Curve) -> dict:
+    """Normalised thresholds of a simulated cycle (None where the curve lacks them)."""
+    G, ro = c.material.g_kpa, c.geometry.ro_mm
+    pi, vi, yi = c.infl["p"], c.infl["v"], c.infl["y"]
+    up = np.flatnonzero((pi[1:-1] >= pi[:-2]) & (pi[1:-1] > pi[2:])) + 1
+    out = {"p_max_over_g": None, "p_min_over_g": None, "v_max_over_ro3": None,
+           "v_min_over_ro3": None, "stroke_pmax_over_ro": None}
+    if up.size:
+        i = int(up[0])
+        out["p_max_over_g"] = float(pi[i] / G)
+        out["v_pmax_over_ro3"] = float(vi[i] / ro ** 3)
+        # stroke of the isobaric snap: apex travel to where the curve regains p_max
+        later = np.flatnonzero(pi[i + 1:] >= pi[i])
+        if later.size:
+            out["stroke_pmax_over_ro"] = float((yi[i + 1 + later[0]] - yi[i]) / ro)
+    pd = c.defl["p"]
+    if pd.size > 2:
+        down = np.flatnonzero((pd[1:-1] <= pd[:-2]) & (pd[1:-1] < pd[2:])) + 1
+        if down.size:
+            out["p_min_over_g"] = float(pd[int(down[0])] / G)
+    if c.v_snap_infl is not None:
+        out["v_max_over_ro3"] = c.v_snap_infl / ro ** 3
+    if c.v_snap_defl is not None:
+        out["v_min_over_ro3"] = c.v_snap_defl / ro ** 3
+    return out
