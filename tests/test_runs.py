@@ -181,6 +181,9 @@ def test_first_ctrl_c_pauses_at_the_next_checkpoint(tmp_path):
 
 
 def test_second_ctrl_c_aborts_safely(tmp_path):
+    import os
+    import select
+
     out = tmp_path / "run.h5"
     proc = _run_until_measuring(out)
     # send both interrupts well inside one cycle, so the first cannot reach its checkpoint
@@ -191,12 +194,17 @@ def test_second_ctrl_c_aborts_safely(tmp_path):
             break
         time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
-    seen = runfile.read(out).measurement()["t_s"].size
-    while runfile.read(out).measurement()["t_s"].size < seen + 20:  # the first was handled
+    # the second goes as soon as the run says it handled the first (reading stderr, not the
+    # run file, whose polling can lag by seconds on a loaded machine)
+    seen = b""
+    fd = proc.stderr.fileno()
+    while b"pausing at the next checkpoint" not in seen:
         assert proc.poll() is None and time.monotonic() < deadline, "run ended early"
-        time.sleep(0.01)
+        if select.select([fd], [], [], 0.1)[0]:
+            seen += os.read(fd, 65536)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
+    err = seen.decode(errors="replace") + err
     assert proc.returncode == 1 and "aborted by the operator" in err and "Traceback" not in err
     run = runfile.read(out)
     assert run.status == "aborted" and run.samples["t_s"].size > 100
