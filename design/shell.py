@@ -349,7 +349,8 @@ class _Tracer:
 
 
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
-             max_iter: int = 8, max_steps: int = 1500, snap_iterations: int = 150) -> Curve:
+             max_iter: int = 8, max_steps: int = 1500, snap_iterations: int = 150,
+             until: str = "cycle") -> Curve:
     """The volume-controlled cycle of S3.2 in the model.
 
     Inflation is traced by pseudo-arclength continuation from the stress-free state until the
@@ -360,7 +361,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     and volume left there are the closure error). When it does not within
     ``snap_iterations`` (the everted state lies far away along a flat energy valley, and the
     damped iteration creeps), the curve ends at the turning point: p_min and the deflation
-    stroke are then missing, and ``notes`` says so.
+    stroke are then missing, and ``notes`` says so. ``until="pmax"`` stops inflation once the
+    pressure has fallen 5 % below its maximum (for studies of p_max alone).
     """
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
@@ -375,8 +377,17 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
 
     s = _State(x, 0.0, v0)
     tan = T.tangent(s, +1.0)
-    s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v0 + 3.0 * ro3, max_steps,
-                               rec("infl"))
+    peak = [0.0]
+
+    def stop_inflation(st, t):
+        peak[0] = max(peak[0], st.p)
+        if until == "pmax" and st.p < 0.95 * peak[0]:
+            return True
+        return st.v >= v0 + 3.0 * ro3
+
+    s, tan, turned = T.segment(s, tan, stop_inflation, max_steps, rec("infl"))
+    if until == "pmax":
+        turned = False
     v_snap_up = s.v - v0 if turned else None
     v_snap_down = None
     closure = float("nan")
@@ -387,7 +398,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         except SolverError as e:
             notes.append(f"isochoric snap on inflation at V/r_o^3 = {v_snap_up / ro3:.4f}: {e}; "
                          "the deflation stroke and p_min are not traced")
-    else:
+    elif until == "cycle":
         notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap")
     if everted is not None:
         s = everted

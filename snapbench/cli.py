@@ -198,6 +198,102 @@ def design_grid(n_max, n_min, workers, samples, seed, budget_s, out, plot):
         click.echo(f"{n:<3} {worst['alpha']:.4f} (h={worst['h']})   {partial or '-'}")
 
 
+def _pressure_kpa(text: str, name: str) -> float:
+    """'262kPa', '0.262MPa', '2.6bar', '1000Pa' or a bare number of kPa."""
+    import re
+
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(kPa|MPa|Pa|bar)?\s*", text or "", re.IGNORECASE)
+    scale = {"kpa": 1.0, None: 1.0, "mpa": 1000.0, "pa": 1e-3, "bar": 100.0}
+    try:
+        value = float(m.group(1)) * scale[m.group(2) and m.group(2).lower()] if m else None
+    except ValueError:
+        value = None
+    if value is None or value != value:
+        raise BadInput(f"{name} {text!r}: give a pressure such as 262kPa, 0.7MPa or 2bar")
+    return value
+
+
+def _length_mm(text: str, name: str) -> float:
+    """'10mm', '1cm', '0.01m' or a bare number of mm."""
+    import re
+
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(mm|cm|m|um)?\s*", text or "")
+    if not m:
+        raise BadInput(f"{name} {text!r}: give a length such as 10mm, 1cm or 0.01m")
+    try:
+        value = float(m.group(1))
+    except ValueError:
+        raise BadInput(f"{name} {text!r}: give a length such as 10mm, 1cm or 0.01m") from None
+    return value * {"mm": 1.0, None: 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3}[m.group(2)]
+
+
+@design.command("simulate")
+@click.option("--theta", "theta_deg", required=True, type=float, help="Cone angle theta_s (deg).")
+@click.option("--ts-ratio", required=True, type=float, help="Shell thickness t_s / r_o.")
+@click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+@click.option("--mesh", "n_thick", default=4, show_default=True, type=click.IntRange(1, 16),
+              help="Elements across the shell thickness (docs/shell-model.md: mesh study).")
+@click.option("--g", "g_text", default="1kPa", show_default=True,
+              help="Shear modulus G (pressures scale with it; p/G does not).")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="Write the curve as simulation JSON (the shape `snapbench analyze` reads).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json):
+    """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
+    import json
+    import warnings
+
+    from snapbench.design.geometry import Geometry, GeometryError
+    from snapbench.design.shell import Material, ShellModel, SolverError, simulate, thresholds
+
+    ro = _length_mm(ro_text, "--ro")
+    g_kpa = _pressure_kpa(g_text, "--g")
+    warnings.filterwarnings("ignore", module="felupe")
+    try:
+        geom = Geometry(theta_deg, ts_ratio * ro, ro_mm=ro, ri_mm=0.2 * ro)
+        model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick)
+        curve = simulate(model)
+    except GeometryError as e:
+        raise BadInput(str(e)) from None
+    except SolverError as e:
+        click.echo(f"error: the solver failed: {e}", err=True)
+        sys.exit(1)
+    res = thresholds(curve)
+    ro3 = ro ** 3
+    res.update({
+        "closure_error": None if curve.closure_error != curve.closure_error else curve.closure_error,
+        "seconds": round(curve.seconds, 3), "steps": curve.steps, "newton_iterations": curve.newton,
+        "notes": curve.notes,
+        "curve": {"p_over_g": (curve.infl["p"] / g_kpa).tolist() + (curve.defl["p"] / g_kpa).tolist(),
+                  "v_over_ro3": (curve.infl["v"] / ro3).tolist() + (curve.defl["v"] / ro3).tolist(),
+                  "y_over_ro": (curve.infl["y"] / ro).tolist() + (curve.defl["y"] / ro).tolist()},
+    })
+    if out:
+        doc = {"params": {"theta_deg": theta_deg, "ts_over_ro": ts_ratio, "ro_mm": ro,
+                          "g_kpa": g_kpa, "mesh": n_thick, "model": "snapbench shell",
+                          "units": {"p": "kPa", "v": "uL", "d": "mm", "ALLIE": "mJ"}},
+               "p": {"infl": curve.infl["p"].tolist(), "defl": curve.defl["p"].tolist()},
+               "v": {"infl": curve.infl["v"].tolist(), "defl": curve.defl["v"].tolist()},
+               "d": {"infl": curve.infl["y"].tolist(), "defl": curve.defl["y"].tolist()},
+               "ALLIE": {"infl": curve.infl["u"].tolist(), "defl": curve.defl["u"].tolist()}}
+        with open(out, "w") as f:
+            json.dump(doc, f)
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+
+    def fmt(x, digits=4):
+        return "—" if x is None else f"{x:.{digits}f}"
+
+    click.echo(f"theta_s {theta_deg} deg, t_s/r_o {ts_ratio}, r_o {ro:g} mm, mesh {n_thick} "
+               f"across: {curve.steps} steps in {curve.seconds:.1f} s")
+    click.echo(f"  p_max/G {fmt(res['p_max_over_g'])}   p_min/G {fmt(res['p_min_over_g'])}")
+    click.echo(f"  isochoric V/r_o^3: inflation {fmt(res['v_max_over_ro3'])}, "
+               f"deflation {fmt(res['v_min_over_ro3'])}")
+    for note in curve.notes:
+        click.echo(f"  note: {note}")
+
+
 @main.group()
 def sim() -> None:
     """The simulated rig."""

@@ -1,0 +1,88 @@
+"""Shell model (S1, S4): geometry checks, the FE model's consistency, dimensional analysis."""
+
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+from snapbench.design.geometry import Geometry, GeometryError, mesh
+from snapbench.design.shell import Material, ShellModel, simulate, thresholds
+
+warnings.filterwarnings("ignore", module="felupe")
+CLI = [sys.executable, "-m", "snapbench.cli"]
+
+
+def test_eq1_thickness_limit_matches_the_paper():
+    # S1: "the highest value for theta_s is 60 deg which ... results in a maximum possible
+    # t_s/r_o of 0.45" (our fillet radii: rho_o - rho_i = 0.1 r_o, docs/shell-model.md)
+    g = Geometry(60, 1.0)
+    assert g.ts_limit_mm / g.ro_mm == pytest.approx(0.45, abs=0.005)
+    with pytest.raises(GeometryError, match="eq. 1"):
+        Geometry(60, 4.6)
+
+
+@pytest.mark.parametrize("kwargs,needle", [
+    ({"theta_deg": 80, "ts_mm": 1.0}, "theta_s"),
+    ({"theta_deg": 40, "ts_mm": -1.0}, "positive"),
+    ({"theta_deg": float("nan"), "ts_mm": 1.0}, "theta_deg"),
+    ({"theta_deg": 40, "ts_mm": 1.0, "ri_mm": 9.0}, "r_i"),
+])
+def test_invalid_geometries_are_named(kwargs, needle):
+    with pytest.raises(GeometryError, match=needle):
+        Geometry(**kwargs)
+
+
+def test_mesh_is_valid_at_the_domain_edges():
+    for th in (20, 55, 60):
+        for ts in (0.05, 0.20):
+            m = mesh(Geometry(th, ts * 10), n_thick=2)
+            p = m.points[m.cells]
+            # counter-clockwise cells (positive area) everywhere
+            area = 0.5 * ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+                          - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1]))
+            assert np.all(area > 0), (th, ts)
+
+
+def test_pressure_load_is_the_volume_derivative_and_the_tangent_is_exact():
+    model = ShellModel(Geometry(46, 1.44), n_thick=1)
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 1e-3, model.n)
+    dx = rng.normal(0, 1, model.n)
+    dx /= np.linalg.norm(dx)
+    e = 1e-6
+    R0 = model.residual(x, 0.02)
+    K, fp, g = model.tangent(x, 0.02)
+    dv = (model.volume(x + e * dx) - model.volume(x - e * dx)) / (2 * e)
+    assert g @ dx == pytest.approx(dv, rel=1e-6)
+    Rp, Rm = model.residual(x + e * dx, 0.02), model.residual(x - e * dx, 0.02)
+    assert np.linalg.norm((Rp - Rm) / (2 * e) - K @ dx) < 1e-6 * np.linalg.norm(K @ dx)
+    assert np.linalg.norm(model.residual(x, 0.0201) - R0 - 1e-4 * fp) < 1e-9 * np.linalg.norm(fp)
+
+
+def _pmax(ro=10.0, g=1.0):
+    model = ShellModel(Geometry(46, 0.144 * ro, ro_mm=ro, ri_mm=0.2 * ro), Material(g_kpa=g),
+                       n_thick=1)
+    return thresholds(simulate(model, until="pmax"))
+
+
+def test_dimensional_analysis():
+    base = _pmax()
+    big = _pmax(ro=20.0)
+    stiff = _pmax(g=262.0)
+    assert base["p_max_over_g"] is not None
+    # p/G and V/r_o^3 do not change with the size ...
+    assert big["p_max_over_g"] == pytest.approx(base["p_max_over_g"], rel=1e-6)
+    assert big["v_pmax_over_ro3"] == pytest.approx(base["v_pmax_over_ro3"], rel=1e-6)
+    # ... and pressures scale with G
+    assert stiff["p_max_over_g"] == pytest.approx(base["p_max_over_g"], rel=1e-6)
+
+
+def test_simulate_cli_bad_input_exits_2():
+    r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.9"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "eq. 1" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.1",
+                              "--ro", "ten"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--ro" in r.stderr
