@@ -29,8 +29,8 @@ class Geometry:
     ts_mm: float  # shell thickness t_s
     ro_mm: float = 10.0  # cavity radius at the wall, r_o
     ri_mm: float = 2.0  # cap radius at the cone's mid-surface, r_i
-    hw_over_ro: float = 0.50  # wall height h_w / r_o (Table S1, ours)
-    tw_over_ro: float = 0.15  # wall thickness t_w / r_o (Table S1, ours)
+    hw_over_ro: float = 0.25  # wall height h_w / r_o (Table S1, ours: calibrated)
+    tw_over_ro: float = 0.24  # wall thickness t_w / r_o (Table S1, ours: calibrated)
     rho_i_over_ro: float = 0.05  # inner fillet radius (eq. 1 only)
     rho_o_over_ro: float = 0.15  # outer fillet radius (eq. 1 only)
 

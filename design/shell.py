@@ -306,63 +306,90 @@ class _Tracer:
         raise SolverError(f"segment not complete after {max_steps} steps "
                           f"(p/G = {s.p / self.G:.4f})")
 
-    def snap(self, s: _State, v_target: float, iterations: int = 600) -> _State:
-        """Equilibrium at volume v_target reached from s by pseudo-transient continuation: the
-        quasi-static picture of an isochoric snap, the shell moving at constant volume until
-        it rests on another branch. Each step solves (K + lam I) du = -R with the volume held,
-        lam shrinking as the residual falls (switched evolution relaxation), so it starts as
-        a damped descent and ends as Newton's method."""
+    def snap(self, s: _State, dv: float, max_steps: int = 2000) -> _State:
+        """The isochoric snap from the turning point s, simulated: the volume moves on by dv
+        (a ramp over 20 time units) and the shell, given a small mass and damping, moves
+        dynamically (Newmark, with numerical dissipation) until it rests; a static Newton
+        solve at that volume finishes it. The time step halves when a step fails (an element
+        turning inside out, Newton not converging) and grows after a success."""
         m, n = self.m, self.n
-        x, p = s.x.copy(), s.p
-        R = m.residual(x, p)
-        c1 = m.volume(x) - v_target
-        K, fp, g = m.tangent(x, p)
-        dmax = abs(K.diagonal()).max()
-        lam = 0.1 * dmax
-        I = sp.identity(n, format="csr")
-        c = np.r_[np.zeros(n), 0.0, 1.0]
-        rn = np.linalg.norm(R)
-        for _ in range(iterations):
-            self.newton += 1
-            try:
-                d = _solve_bordered(K + lam * I, fp, g, c, -np.r_[R, c1, 0.0])
-            except RuntimeError:
-                lam *= 4
+        beta, gamma = 0.3025, 0.6  # Newmark with numerical damping of high frequencies
+        m.residual(s.x, s.p)
+        K, fp, g = m.tangent(s.x, s.p)
+        mass = 1e-3 * np.abs(K.diagonal())  # light: quasi-static until the fold lets go
+        damping = 0.1
+        M = sp.diags(mass)
+        u, p = s.x.copy(), s.p
+        vel = np.zeros(n)
+        acc = np.zeros(n)
+        t, dt, ramp = 0.0, 1.0, 20.0
+        for _ in range(max_steps):
+            vt = s.v + dv * min(1.0, (t + dt) / ramp)
+            un, pn, ok = u.copy(), p, False
+            for _it in range(10):
+                a_new = (un - u - dt * vel) / (beta * dt * dt) - (0.5 - beta) / beta * acc
+                v_new = vel + dt * ((1 - gamma) * acc + gamma * a_new)
+                R = m.residual(un, pn)
+                if not np.all(np.isfinite(R)):
+                    break
+                Fd = mass * (a_new + damping * v_new) + R
+                c1 = m.volume(un) - vt
+                if self._err(Fd, c1) < self.tol:
+                    ok = True
+                    break
+                K, fp, g = m.tangent(un, pn)
+                self.newton += 1
+                J = K + M * (1 / (beta * dt * dt) + damping * gamma / (beta * dt))
+                A = sp.bmat([[J, sp.csr_matrix(fp[:, None])],
+                             [sp.csr_matrix(g[None, :]), None]], format="csc")
+                try:
+                    d = spla.splu(A).solve(-np.r_[Fd, c1])
+                except RuntimeError:
+                    break
+                un += d[:n]
+                pn += d[n]
+            if not ok:
+                dt *= 0.5
+                if dt < 1e-6:
+                    raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) "
+                                      "failed: the time step fell below 1e-6")
                 continue
-            xt, pt = x + d[:n], p + d[n]
-            Rt = m.residual(xt, pt)
-            if not np.all(np.isfinite(Rt)) or not np.all(np.isfinite(d)):
-                m.residual(x, p)
-                lam = min(4 * lam, 1e4 * dmax)
-                continue
-            x, p, R = xt, pt, Rt
-            c1 = m.volume(x) - v_target
-            rt = np.linalg.norm(R)
-            lam = float(np.clip(lam * rt / max(rn, 1e-300), 1e-14 * dmax, 1e4 * dmax))
-            rn = rt
+            u, p, vel, acc, t = un, pn, v_new, a_new, t + dt
+            dt = min(1.3 * dt, 50.0)
+            if t > ramp and np.linalg.norm(vel) * dt < 1e-6 * m.g.ro_mm and \
+                    self._err(m.residual(u, p), 0.0) < 100 * self.tol:
+                break
+        else:
+            raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) did not "
+                              f"come to rest in {max_steps} time steps")
+        # static equilibrium at the final volume
+        vt = s.v + dv
+        for _it in range(self.max_iter + 4):
+            R = m.residual(u, p)
+            c1 = m.volume(u) - vt
             if self._err(R, c1) < self.tol:
-                return _State(x, p, v_target)
-            K, fp, g = m.tangent(x, p)
-        raise SolverError(f"the snap at V = {v_target:.4g} mm^3 found no equilibrium "
-                          f"(residual {self._err(R, c1):.2e} after {iterations} damped "
-                          "iterations)")
+                return _State(u, p, vt)
+            K, fp, g = m.tangent(u, p)
+            self.newton += 1
+            A = sp.bmat([[K, sp.csr_matrix(fp[:, None])], [sp.csr_matrix(g[None, :]), None]],
+                        format="csc")
+            d = spla.splu(A).solve(-np.r_[R, c1])
+            u, p = u + d[:n], p + d[n]
+        raise SolverError("the state the snap came to rest in is not a static equilibrium")
 
 
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
-             max_iter: int = 8, max_steps: int = 1500, snap_iterations: int = 150,
-             until: str = "cycle") -> Curve:
+             max_iter: int = 8, max_steps: int = 1500, until: str = "cycle") -> Curve:
     """The volume-controlled cycle of S3.2 in the model.
 
-    Inflation is traced by pseudo-arclength continuation from the stress-free state until the
-    volume turns (the isochoric snap on inflation) or 3 r_o^3 have been added. At a turning
-    point the stroke must leave the branch: at a volume just past it, a pseudo-transient
-    iteration looks for where the shell comes to rest. When it finds that state, inflation goes
-    on from it, and deflation is traced back the same way to zero added volume (the pressure
-    and volume left there are the closure error). When it does not within
-    ``snap_iterations`` (the everted state lies far away along a flat energy valley, and the
-    damped iteration creeps), the curve ends at the turning point: p_min and the deflation
-    stroke are then missing, and ``notes`` says so. ``until="pmax"`` stops inflation once the
-    pressure has fallen 5 % below its maximum (for studies of p_max alone).
+    Each stroke is traced by pseudo-arclength continuation. Where the volume turns (an
+    isochoric snap: ▶ on inflation, ◀ on deflation) the stroke leaves the branch the way the
+    experiment does: the volume moves on by 0.02 r_o^3 while the shell, given a small mass and
+    damping, moves dynamically until it rests on another branch (:meth:`_Tracer.snap`); the
+    stroke goes on from there. Inflation stops 0.15 r_o^3 past its last snap (3 r_o^3 without
+    one); deflation at zero added volume, where the pressure and volume left are the closure
+    error. ``until="pmax"`` stops inflation once the pressure has fallen 5 % below its maximum
+    (for studies of p_max alone).
     """
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
@@ -393,13 +420,13 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     closure = float("nan")
     everted = None
     if turned:
-        try:
-            everted = T.snap(s, s.v + 0.005 * ro3, snap_iterations)
-        except SolverError as e:
-            notes.append(f"isochoric snap on inflation at V/r_o^3 = {v_snap_up / ro3:.4f}: {e}; "
-                         "the deflation stroke and p_min are not traced")
+        everted = T.snap(s, 0.02 * ro3)
     elif until == "cycle":
-        notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap")
+        # no fold in volume: volume-controlled deflation retraces the same equilibria
+        notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap; "
+                     "deflation retraces inflation")
+        rows["defl"] = rows["infl"][::-1]
+        closure = 0.0
     if everted is not None:
         s = everted
         rows["infl"].append((s.p, s.v - v0, model.apex_y()))
@@ -414,7 +441,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
                 break
             if v_snap_down is None:
                 v_snap_down = s.v - v0
-            s = T.snap(s, s.v - 0.005 * ro3, snap_iterations)
+            s = T.snap(s, -0.02 * ro3)
             rows["defl"].append((s.p, s.v - v0, model.apex_y()))
         d = rows["defl"]
         if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
