@@ -29,8 +29,8 @@ class Geometry:
     ts_mm: float  # shell thickness t_s
     ro_mm: float = 10.0  # cavity radius at the wall, r_o
     ri_mm: float = 2.0  # cap radius at the cone's mid-surface, r_i
-    hw_over_ro: float = 0.25  # wall height h_w / r_o (Table S1, ours: calibrated)
-    tw_over_ro: float = 0.24  # wall thickness t_w / r_o (Table S1, ours: calibrated)
+    hw_over_ro: float = 0.12  # wall height h_w / r_o, inner face below the cone (ours: calibrated)
+    tw_over_ro: float = 0.30  # wall thickness t_w / r_o (ours: calibrated)
     rho_i_over_ro: float = 0.05  # inner fillet radius (eq. 1 only)
     rho_o_over_ro: float = 0.15  # outer fillet radius (eq. 1 only)
 
@@ -120,7 +120,11 @@ def mesh(g: Geometry, *, n_thick: int = 4, aspect: float = 1.5) -> Mesh:
     ro, ri, ts = g.ro_mm, g.ri_mm, g.ts_mm
     tv = ts / math.cos(th)  # vertical extent of the cone's cross-section
     tn = math.tan(th)
-    hw, tw = g.hw_mm, g.tw_mm
+    tw = g.tw_mm
+    # h_w is the height of the wall's inner face from the clamp to the cone's underside (a
+    # reference point on the inside, so that t_s does not change the cavity); the wall goes
+    # on above it by the shell's vertical thickness
+    hw = g.hw_mm + tv
     zcm = hw - tv / 2 - (ro - ri) * tn  # cap mid-surface
     zct, zcb = zcm + ts / 2, zcm - ts / 2
     ru = ro - (hw - zct) / tn  # upper mitre point (cap top / cone top)

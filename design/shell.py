@@ -64,8 +64,8 @@ class Curve:
     infl: dict  # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (mJ) along the inflation stroke
     defl: dict  # the same along the deflation stroke, from the largest volume back to zero
     v0: float  # cavity volume of the stress-free state, mm^3
-    v_snap_infl: float | None  # isochoric threshold on inflation (turning point in V), mm^3
-    v_snap_defl: float | None  # ... on deflation
+    v_snap_infl: float | None  # isochoric threshold on inflation (first turning in V), mm^3
+    v_snap_defl: float | None  # ... on deflation: the snap back to the inflation branch
     closure_error: float  # |p| / G and |V| / r_o^3 left when deflation is back at V = 0
     seconds: float
     steps: int
@@ -183,32 +183,61 @@ class ShellModel:
         return float(self.u.values[self.apex, 0])
 
 
-def _solve_bordered(K, fp, g, c, rhs):
-    """Solve [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs.
+def _factor(K):
+    """Sparse LU of a stiffness matrix: symmetric mode (minimum degree on K + K^T, diagonal
+    pivots), twice as fast as the general ordering here; the general one where it fails.
+    Newton's convergence test is on the nonlinear residual, so a less accurate factor can
+    only cost iterations, never a wrong equilibrium."""
+    Kc = K.tocsc()
+    try:
+        return spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                         options={"SymmetricMode": True})
+    except RuntimeError:
+        return spla.splu(Kc)
+
+
+class _Bordered:
+    """Solver for [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs.
 
     K is factorised once (sparse LU) and the two border rows are eliminated (Keller's bordering
-    algorithm); K alone is singular only exactly at a pressure extremum, where the full bordered
-    matrix is factorised instead.
+    algorithm), so one factorisation serves several right-hand sides (the chord iterations of
+    a corrector). K alone is singular only exactly at a pressure extremum; there the full
+    bordered matrix is factorised instead.
     """
-    n = K.shape[0]
-    try:
-        lu = spla.splu(K.tocsc())
-        a = lu.solve(np.column_stack([fp, rhs[:n]]))
-        # du = b - a * dp ; rows 2, 3 give a 2x2 system in (dp, dv)
-        ga, gb = g @ a[:, 0], g @ a[:, 1]
-        ca, cb = c[:n] @ a[:, 0], c[:n] @ a[:, 1]
-        M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
-        r2 = np.array([rhs[n] - gb, rhs[n + 1] - cb])
-        if np.linalg.cond(M) < 1e12 and np.all(np.isfinite(a)):
-            dp, dv = np.linalg.solve(M, r2)
-            return np.r_[a[:, 1] - a[:, 0] * dp, dp, dv]
-    except RuntimeError:  # K exactly singular
-        pass
-    A = sp.bmat([[K, sp.csr_matrix(fp[:, None]), None],
-                 [sp.csr_matrix(g[None, :]), None, sp.csr_matrix([[-1.0]])],
-                 [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
-                  sp.csr_matrix([[c[n + 1]]])]], format="csc")
-    return spla.splu(A).solve(rhs)
+
+    def __init__(self, K, fp, g, c):
+        n = self.n = K.shape[0]
+        self.fp, self.g, self.c = fp, g, c
+        self.lu = self.full = None
+        try:
+            self.lu = _factor(K)
+            self.a = self.lu.solve(fp)
+            ga, ca = g @ self.a, c[:n] @ self.a
+            self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
+            if not (np.all(np.isfinite(self.a)) and np.linalg.cond(self.M) < 1e12):
+                self.lu = None
+        except RuntimeError:  # K exactly singular
+            self.lu = None
+        if self.lu is None:
+            A = sp.bmat([[K, sp.csr_matrix(fp[:, None]), None],
+                         [sp.csr_matrix(g[None, :]), None, sp.csr_matrix([[-1.0]])],
+                         [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
+                          sp.csr_matrix([[c[n + 1]]])]], format="csc")
+            self.full = spla.splu(A)
+
+    def solve(self, rhs):
+        if self.full is not None:
+            return self.full.solve(rhs)
+        n = self.n
+        b = self.lu.solve(rhs[:n])
+        r2 = np.array([rhs[n] - self.g @ b, rhs[n + 1] - self.c[:n] @ b])
+        dp, dv = np.linalg.solve(self.M, r2)
+        return np.r_[b - self.a * dp, dp, dv]
+
+
+def _solve_bordered(K, fp, g, c, rhs):
+    """One solve of the bordered system (see :class:`_Bordered`)."""
+    return _Bordered(K, fp, g, c).solve(rhs)
 
 
 @dataclass
@@ -265,19 +294,30 @@ class _Tracer:
                 cw = tan * w * w
                 ok = False
                 its = 0
-                for its in range(1, self.max_iter + 1):
+                system, last, nfact = None, np.inf, 0
+                for its in range(1, 2 * self.max_iter + 1):
                     R = m.residual(xi, pi)
                     if not np.all(np.isfinite(R)):
                         break  # an element turned inside out: retry with a shorter step
                     c1 = m.volume(xi) - vi
                     c2 = float(np.dot(cw, np.r_[xi, pi, vi] - xs)) - ds
-                    if max(self._err(R, c1), abs(c2)) < self.tol:
+                    err = max(self._err(R, c1), abs(c2))
+                    if err < self.tol:
                         ok = True
                         break
-                    K, fp, g = m.tangent(xi, pi)
+                    # chord iterations on one factorisation while they converge fast enough;
+                    # a fresh tangent (a Newton step) when they slow down
+                    if system is None or err > 0.2 * last:
+                        nfact += 1
+                        K, fp, g = m.tangent(xi, pi)
+                        try:
+                            system = _Bordered(K, fp, g, cw)
+                        except RuntimeError:
+                            break
+                    last = err
                     try:
-                        d = _solve_bordered(K, fp, g, cw, -np.r_[R, c1, c2])
-                    except RuntimeError:
+                        d = system.solve(-np.r_[R, c1, c2])
+                    except (RuntimeError, np.linalg.LinAlgError):
                         break
                     if not np.all(np.isfinite(d)):
                         break
@@ -302,7 +342,7 @@ class _Tracer:
             tan = new
             if stop(s, tan):
                 return s, tan, False
-            ds = min(self.ds_max, ds * (1.6 if its <= 4 else (1.0 if its <= 6 else 0.5)))
+            ds = min(self.ds_max, ds * (1.6 if nfact <= 3 else (1.0 if nfact <= 5 else 0.5)))
         raise SolverError(f"segment not complete after {max_steps} steps "
                           f"(p/G = {s.p / self.G:.4f})")
 
@@ -430,17 +470,19 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     if everted is not None:
         s = everted
         rows["infl"].append((s.p, s.v - v0, model.apex_y()))
-        v_end = s.v + 0.15 * ro3
+        # on past the snap until the pressure is back above p_max (where the isobaric snap of a
+        # pressure-controlled inflation lands: its stroke and volume jump) or 1 r_o^3 further
+        v_end = s.v + 1.0 * ro3
         tan = T.tangent(s, +1.0)
-        s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v_end, max_steps, rec("infl"))
+        s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v_end or st.p >= 1.01 * peak[0],
+                                   max_steps, rec("infl"))
         rows["defl"].append(rows["infl"][-1])
         while True:
             tan = T.tangent(s, -1.0)
             s, tan, turned = T.segment(s, tan, lambda st, t: st.v <= v0, max_steps, rec("defl"))
             if not turned:
                 break
-            if v_snap_down is None:
-                v_snap_down = s.v - v0
+            v_snap_down = s.v - v0  # the last one returns to the inflation branch: ◀
             s = T.snap(s, -0.02 * ro3)
             rows["defl"].append((s.p, s.v - v0, model.apex_y()))
         d = rows["defl"]
@@ -462,25 +504,36 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
 
 
 def thresholds(c: Curve) -> dict:
-    """Normalised thresholds of a simulated cycle (None where the curve lacks them)."""
+    """Normalised thresholds of a simulated cycle (None where the curve lacks them).
+
+    The isobaric thresholds come from the same analysis as measured records (``analysis``,
+    S5.1: the first prominent maximum on inflation, the first prominent minimum on deflation,
+    each a quadratic apex), so a wiggle of the traced path is not taken for a snap; the
+    isochoric thresholds are the turning points in volume where the simulated snaps started.
+    The stroke is the apex travel of the isobaric snap on inflation (from p_max to where the
+    everted branch regains p_max).
+    """
+    from snapbench.analysis.thresholds import AnalysisError, analyze
+
     G, ro = c.material.g_kpa, c.geometry.ro_mm
-    pi, vi, yi = c.infl["p"], c.infl["v"], c.infl["y"]
-    up = np.flatnonzero((pi[1:-1] >= pi[:-2]) & (pi[1:-1] > pi[2:])) + 1
     out = {"p_max_over_g": None, "p_min_over_g": None, "v_max_over_ro3": None,
-           "v_min_over_ro3": None, "stroke_pmax_over_ro": None}
-    if up.size:
-        i = int(up[0])
-        out["p_max_over_g"] = float(pi[i] / G)
-        out["v_pmax_over_ro3"] = float(vi[i] / ro ** 3)
-        # stroke of the isobaric snap: apex travel to where the curve regains p_max
-        later = np.flatnonzero(pi[i + 1:] >= pi[i])
-        if later.size:
-            out["stroke_pmax_over_ro"] = float((yi[i + 1 + later[0]] - yi[i]) / ro)
-    pd = c.defl["p"]
-    if pd.size > 2:
-        down = np.flatnonzero((pd[1:-1] <= pd[:-2]) & (pd[1:-1] < pd[2:])) + 1
-        if down.size:
-            out["p_min_over_g"] = float(pd[int(down[0])] / G)
+           "v_min_over_ro3": None, "stroke_pmax_over_ro": None, "v_pmax_over_ro3": None}
+    v = np.r_[c.infl["v"], c.defl["v"][1:]]
+    p = np.r_[c.infl["p"], c.defl["p"][1:]]
+    y = np.r_[c.infl["y"], c.defl["y"][1:]]
+    try:
+        r = analyze(v, p, y=y, allie=np.r_[c.infl["u"], c.defl["u"][1:]])
+    except AnalysisError:
+        r = {}
+    cyc = (r.get("cycles") or [{}])[0]
+    if cyc.get("p_max_kpa") is not None:
+        out["p_max_over_g"] = cyc["p_max_kpa"] / G
+        i = int(np.argmax(c.infl["p"][: max(2, int(np.argmax(c.infl["p"])) + 1)]))
+        out["v_pmax_over_ro3"] = float(c.infl["v"][i] / ro ** 3)
+    if cyc.get("p_min_kpa") is not None:
+        out["p_min_over_g"] = cyc["p_min_kpa"] / G
+    if cyc.get("dy_pmax_mm") is not None:
+        out["stroke_pmax_over_ro"] = cyc["dy_pmax_mm"] / ro
     if c.v_snap_infl is not None:
         out["v_max_over_ro3"] = c.v_snap_infl / ro ** 3
     if c.v_snap_defl is not None:

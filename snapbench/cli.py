@@ -294,6 +294,54 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json)
         click.echo(f"  note: {note}")
 
 
+@design.command("study")
+@click.option("--grid", "grid_name", default="default", show_default=True,
+              type=click.Choice(["default"]), help="S6.1: theta 20-55 deg by 2.5, t_s/r_o "
+              "0.05-0.20 by 0.01 (--theta/--ts override its axes).")
+@click.option("--theta", "theta_axis", default=None, help="Own theta axis, start:stop:step (deg).")
+@click.option("--ts", "ts_axis", default=None, help="Own t_s/r_o axis, start:stop:step.")
+@click.option("--mesh", default=4, show_default=True, type=click.IntRange(1, 16),
+              help="Elements across the shell thickness.")
+@click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256),
+              help="Local processes.")
+@click.option("--scheduler", default=None, help="dask.distributed scheduler, tcp://HOST:PORT.")
+@click.option("--cache", "cache_dir", default="runs/study-cache", show_default=True,
+              type=click.Path(file_okay=False), help="One file per point: rerunning resumes.")
+@click.option("--out", default=None, type=click.Path(dir_okay=False),
+              help="Dataset JSON to write (default: design/data/study-mesh<N>.json).")
+def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache_dir, out):
+    """Run the shell model over a (theta_s, t_s/r_o) grid (S6.1); resumable, cached per point."""
+    import platform
+
+    from snapbench import __version__ as version
+    from snapbench.design.shell import MODEL_VERSION
+    from snapbench.design.study import DEFAULT_GRID, StudyError, grid_points, run_study, \
+        write_dataset
+
+    theta = theta_axis or DEFAULT_GRID["theta_deg"]
+    ts = ts_axis or DEFAULT_GRID["ts_over_ro"]
+    try:
+        points = grid_points(theta, ts, mesh)
+        t0 = time.perf_counter()
+        results = run_study(points, cache_dir, workers=workers, scheduler=scheduler)
+    except StudyError as e:
+        raise BadInput(str(e)) from None
+    failed = [r for r in results if r["status"] != "ok"]
+    out = out or os.path.join(os.path.dirname(__file__), "..", "design", "data",
+                              f"study-mesh{mesh}.json")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    write_dataset(results, out, {
+        "command": "snapbench design study " + " ".join(sys.argv[3:]),
+        "grid": {"theta_deg": theta, "ts_over_ro": ts}, "mesh": mesh, "model": MODEL_VERSION,
+        "snapbench": version, "python": platform.python_version(),
+        "geometry": "docs/shell-model.md (Table S1, ours)",
+        "wall_seconds_this_run": round(time.perf_counter() - t0, 1),
+        "cpu_seconds_all_points": round(sum(r["seconds"] for r in results), 1)})
+    click.echo(f"{len(results)} points, {len(failed)} failed -> {out}")
+    for r in failed[:20]:
+        click.echo(f"  failed ({r['theta_deg']} deg, {r['ts_over_ro']}): {r['reason']}")
+
+
 @main.group()
 def sim() -> None:
     """The simulated rig."""

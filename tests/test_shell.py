@@ -86,3 +86,30 @@ def test_simulate_cli_bad_input_exits_2():
     r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.1",
                               "--ro", "ten"], capture_output=True, text=True)
     assert r.returncode == 2 and "--ro" in r.stderr
+
+
+@pytest.fixture(scope="module")
+def cycle():
+    """One whole cycle on a coarse mesh: snaps, both strokes, closure."""
+    return simulate(ShellModel(Geometry(46, 1.44), n_thick=2))
+
+
+def test_the_cycle_snaps_twice_and_closes(cycle):
+    r = thresholds(cycle)
+    assert r["p_max_over_g"] and r["p_min_over_g"] and r["v_max_over_ro3"] and r["v_min_over_ro3"]
+    # hysteresis: the deflation snap comes at a smaller volume, and p_min below p_max
+    assert r["v_min_over_ro3"] < r["v_max_over_ro3"] and r["p_min_over_g"] < r["p_max_over_g"]
+    assert cycle.closure_error < 1e-4  # deflation is back at p = 0 at the starting volume
+
+
+def test_no_silent_jump_to_another_branch(cycle):
+    """Below the deflation snap, deflation lands back on the inflation branch: the same
+    pressure at the same volume (a wrong branch would differ)."""
+    vi, pi = cycle.infl["v"], cycle.infl["p"]
+    vd, pd = cycle.defl["v"][::-1], cycle.defl["p"][::-1]
+    v_low = 0.8 * cycle.v_snap_defl
+    grid = np.linspace(0.05 * v_low, v_low, 20)
+    a = np.interp(grid, vi[: np.argmax(pi) + 1], pi[: np.argmax(pi) + 1])
+    keep = vd <= cycle.v_snap_defl
+    b = np.interp(grid, vd[keep], pd[keep])
+    assert np.max(np.abs(a - b)) < 1e-3 * np.max(pi)

@@ -1,0 +1,142 @@
+"""Parameter study (S6.1): the shell model over a (theta_s, t_s/r_o) grid, cached and resumable.
+
+Each point is cached as one JSON file named by a hash of its parameters, the mesh and the model
+version, so an interrupted study resumes where it stopped and a changed model recomputes. Points
+run on a local process pool, or on a dask.distributed cluster when a scheduler address is given.
+A point that fails is kept with its reason (and counted), never dropped silently.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_GRID = {"theta_deg": (20.0, 55.0, 2.5), "ts_over_ro": (0.05, 0.20, 0.01)}
+
+
+class StudyError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Point:
+    theta_deg: float
+    ts_over_ro: float
+    mesh: int = 4
+
+    def key(self) -> str:
+        from .shell import MODEL_VERSION
+
+        text = json.dumps({"theta": round(self.theta_deg, 6), "ts": round(self.ts_over_ro, 6),
+                           "mesh": self.mesh, "model": MODEL_VERSION}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def axis(spec) -> np.ndarray:
+    """(start, stop, step) inclusive, or a 'a:b:step' string."""
+    if isinstance(spec, str):
+        try:
+            spec = tuple(float(x) for x in spec.split(":"))
+        except ValueError:
+            raise StudyError(f"grid axis {spec!r}: write start:stop:step, e.g. 20:55:2.5") from None
+    if len(spec) != 3 or spec[2] <= 0 or spec[1] < spec[0]:
+        raise StudyError(f"grid axis {spec!r}: need start <= stop and a positive step")
+    a, b, s = spec
+    return np.round(np.arange(a, b + 0.5 * s, s), 6)
+
+
+def grid_points(theta=DEFAULT_GRID["theta_deg"], ts=DEFAULT_GRID["ts_over_ro"], mesh: int = 4):
+    return [Point(float(t), float(r), mesh) for t in axis(theta) for r in axis(ts)]
+
+
+def run_point(point: Point) -> dict:
+    """Simulate one grid point (in a worker); the result or the stated reason of failure."""
+    import warnings
+
+    warnings.filterwarnings("ignore", module="felupe")
+    from .geometry import Geometry, GeometryError
+    from .shell import MODEL_VERSION, ShellModel, SolverError, simulate, thresholds
+
+    t0 = time.perf_counter()
+    out = {"theta_deg": point.theta_deg, "ts_over_ro": point.ts_over_ro, "mesh": point.mesh,
+           "model": MODEL_VERSION}
+    try:
+        geom = Geometry(point.theta_deg, point.ts_over_ro * 10.0)
+        curve = simulate(ShellModel(geom, n_thick=point.mesh))
+        out.update(thresholds(curve))
+        out["closure_error"] = curve.closure_error
+        out["notes"] = curve.notes
+        out["curve"] = {k: {s: np.round(getattr(curve, s)[k], 8).tolist() for s in ("infl", "defl")}
+                        for k in ("p", "v", "y")}
+        out["status"] = "ok"
+    except (GeometryError, SolverError) as e:
+        out.update(status="failed", reason=f"{type(e).__name__}: {e}")
+    except Exception as e:  # a bug or a numerical blow-up: keep the point and say so
+        out.update(status="failed", reason=f"{type(e).__name__}: {e}")
+    out["seconds"] = round(time.perf_counter() - t0, 2)
+    return out
+
+
+def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str | None = None,
+              progress: bool = True) -> list[dict]:
+    """Results of every point, computing only those not in the cache."""
+    cache = Path(cache_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict] = {}
+    todo = []
+    for p in points:
+        f = cache / f"{p.key()}.json"
+        if f.exists():
+            try:
+                results[p.key()] = json.loads(f.read_text())
+                continue
+            except json.JSONDecodeError:
+                pass  # a file cut short by a crash: compute it again
+        todo.append(p)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(points), initial=len(points) - len(todo), unit="point",
+               desc="study", disable=not progress)
+
+    def store(p, r):
+        tmp = cache / f"{p.key()}.json.tmp"
+        tmp.write_text(json.dumps(r))
+        os.replace(tmp, cache / f"{p.key()}.json")  # atomic: a kill never leaves half a file
+        results[p.key()] = r
+        bar.update(1)
+        bar.set_postfix(failed=sum(x["status"] != "ok" for x in results.values()))
+
+    if todo and scheduler:
+        try:
+            from dask.distributed import Client, as_completed
+        except ImportError:
+            raise StudyError("--scheduler needs dask.distributed: pip install 'dask[distributed]'"
+                             ) from None
+        client = Client(scheduler)
+        futures = {client.submit(run_point, p, pure=False): p for p in todo}
+        for fut in as_completed(futures):
+            store(futures[fut], fut.result())
+        client.close()
+    elif todo and workers > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_point, p): p for p in todo}
+            for fut in as_completed(futures):
+                store(futures[fut], fut.result())
+    else:
+        for p in todo:
+            store(p, run_point(p))
+    bar.close()
+    return [results[p.key()] for p in points]
+
+
+def write_dataset(results: list[dict], path: str | Path, provenance: dict) -> None:
+    """The study as one JSON file: provenance and every point (curves included)."""
+    Path(path).write_text(json.dumps({"provenance": provenance, "points": results}))
