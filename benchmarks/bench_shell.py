@@ -41,9 +41,10 @@ def main() -> None:
         t0 = time.perf_counter()
         c = simulate(ShellModel(g, n_thick=nt))
         r = thresholds(c)
+        pmin = "none" if r["p_min_over_g"] is None else f"{r['p_min_over_g']:.4f}"
         print(f"\nwhole cycle, {nt} across: {time.perf_counter() - t0:.1f} s, {c.steps} steps, "
-              f"{c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, p_min/G "
-              f"{r['p_min_over_g']:.4f}, closure error {c.closure_error:.1e}")
+              f"{c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, p_min/G {pmin}, "
+              f"closure error {c.closure_error:.1e}")
 
 
 if __name__ == "__main__":

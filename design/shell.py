@@ -50,6 +50,10 @@ class Material:
         if self.model == "ogden":
             if not self.ogden_mu or len(self.ogden_mu) != len(self.ogden_alpha):
                 raise GeometryError("Ogden needs as many mu_k as alpha_k")
+            g0 = sum(m * a for m, a in zip(self.ogden_mu, self.ogden_alpha)) / 2
+            if not math.isclose(g0, self.g_kpa, rel_tol=0.01):
+                raise GeometryError(f"Ogden coefficients give an initial shear modulus "
+                                    f"sum(mu_k alpha_k)/2 = {g0:.6g} kPa, not G = {self.g_kpa} kPa")
             return fem.Hyperelastic(fem.ogden, mu=list(self.ogden_mu),
                                     alpha=list(self.ogden_alpha))
         raise GeometryError(f"unknown material model {self.model!r}: neo-hooke or ogden")

@@ -113,3 +113,14 @@ def test_no_silent_jump_to_another_branch(cycle):
     keep = vd <= cycle.v_snap_defl
     b = np.interp(grid, vd[keep], pd[keep])
     assert np.max(np.abs(a - b)) < 1e-3 * np.max(pi)
+
+
+def test_ogden_with_one_term_alpha_2_is_neo_hooke():
+    g = Geometry(46, 1.44)
+    nh = thresholds(simulate(ShellModel(g, n_thick=1), until="pmax"))
+    og = thresholds(simulate(ShellModel(g, Material(model="ogden", ogden_mu=(1.0,),
+                                                     ogden_alpha=(2.0,)), n_thick=1),
+                             until="pmax"))
+    assert og["p_max_over_g"] == pytest.approx(nh["p_max_over_g"], rel=1e-9)
+    with pytest.raises(GeometryError, match="initial shear modulus"):
+        Material(model="ogden", ogden_mu=(1.0,), ogden_alpha=(3.0,)).umat()
