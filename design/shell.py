@@ -4,10 +4,11 @@ felupe supplies the continuum: axisymmetric biquadratic (Q9) elements with a mix
 formulation of a nearly incompressible neo-Hookean (or Ogden) solid, and a follower pressure on
 the cavity. On top of it we solve the volume-controlled problem: the cavity volume V is
 prescribed and the pressure p is its Lagrange multiplier, so p_max and p_min are ordinary
-extrema of p(V) rather than the limit points that defeat pressure control. The path is traced
-by pseudo-arclength continuation in (u, p, V) with a tangent predictor and an orientation
-check, so it also passes the turning points in V (the isochoric snaps, where a volume-controlled
-experiment jumps). Every point is an equilibrium to a stated residual tolerance.
+extrema of p(V) rather than the limit points that defeat pressure control. Each stroke is
+traced by pseudo-arclength continuation in (u, p, V) with a secant predictor that keeps the
+path's orientation; at a turning point in V (an isochoric snap, where a volume-controlled
+experiment jumps) the snap itself is simulated (light mass, damping, Newmark) until the shell
+rests on the next branch. Every point is an equilibrium to a stated residual tolerance.
 
 Units: mm, kPa, mm^3 (= µL). Results are returned normalised: p/G, V/r_o^3, y/r_o.
 """
