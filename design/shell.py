@@ -271,6 +271,7 @@ class _Tracer:
         self.max_iter = max_iter
         self.steps = 0
         self.newton = 0
+        self.snap_steps = 0  # time steps of the simulated snaps
 
     def _err(self, R, c1):
         return max(np.linalg.norm(R, np.inf) / self.force, abs(c1) / self.ro3)
@@ -299,29 +300,22 @@ class _Tracer:
                 cw = tan * w * w
                 ok = False
                 its = 0
-                system, last, nfact = None, np.inf, 0
+                nfact = 0
                 for its in range(1, 2 * self.max_iter + 1):
                     R = m.residual(xi, pi)
                     if not np.all(np.isfinite(R)):
                         break  # an element turned inside out: retry with a shorter step
                     c1 = m.volume(xi) - vi
                     c2 = float(np.dot(cw, np.r_[xi, pi, vi] - xs)) - ds
-                    err = max(self._err(R, c1), abs(c2))
-                    if err < self.tol:
+                    if max(self._err(R, c1), abs(c2)) < self.tol:
                         ok = True
                         break
-                    # chord iterations on one factorisation while they converge fast enough;
-                    # a fresh tangent (a Newton step) when they slow down
-                    if system is None or err > 0.2 * last:
-                        nfact += 1
-                        K, fp, g = m.tangent(xi, pi)
-                        try:
-                            system = _Bordered(K, fp, g, cw)
-                        except RuntimeError:
-                            break
-                    last = err
+                    # a full Newton step: measured faster here than chord steps on one
+                    # factorisation, because quadratic convergence lets the steps grow
+                    nfact += 1
+                    K, fp, g = m.tangent(xi, pi)
                     try:
-                        d = system.solve(-np.r_[R, c1, c2])
+                        d = _Bordered(K, fp, g, cw).solve(-np.r_[R, c1, c2])
                     except (RuntimeError, np.linalg.LinAlgError):
                         break
                     if not np.all(np.isfinite(d)):
@@ -379,7 +373,7 @@ class _Tracer:
                     break
                 Fd = mass * (a_new + damping * v_new) + R
                 c1 = m.volume(un) - vt
-                if self._err(Fd, c1) < self.tol:
+                if self._err(Fd, c1) < 100 * self.tol:  # the motion needs no more; rest does
                     ok = True
                     break
                 K, fp, g = m.tangent(un, pn)
@@ -400,9 +394,12 @@ class _Tracer:
                                       "failed: the time step fell below 1e-6")
                 continue
             u, p, vel, acc, t = un, pn, v_new, a_new, t + dt
-            dt = min(1.3 * dt, 50.0)
-            if t > ramp and np.linalg.norm(vel) * dt < 1e-6 * m.g.ro_mm and \
-                    self._err(m.residual(u, p), 0.0) < 100 * self.tol:
+            self.snap_steps += 1
+            dt = min(1.3 * dt, 200.0)
+            # near enough to rest for Newton's method to finish it (its basin is the branch
+            # the dynamics has settled on)
+            if t > ramp and np.linalg.norm(vel) * dt < 1e-3 * m.g.ro_mm and \
+                    self._err(m.residual(u, p), 0.0) < 1e4 * self.tol:
                 break
         else:
             raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) did not "
