@@ -16,7 +16,9 @@ each one's result. The engine owns what every protocol needs and none should re-
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import signal
 import sys
 from dataclasses import dataclass, field
@@ -171,8 +173,10 @@ class Engine:
         self._interrupts += 1
         if self._interrupts == 1:
             self.pause_requested = True
-            print("\npausing at the next checkpoint (Ctrl-C again to abort safely)",
-                  file=sys.stderr)
+            # a raw write: printing to sys.stderr from a signal handler can land inside the
+            # progress bar's own write to it and raise "reentrant call" in the main flow
+            with contextlib.suppress(OSError):
+                os.write(2, b"\npausing at the next checkpoint (Ctrl-C again to abort safely)\n")
         else:
             raise KeyboardInterrupt
 
