@@ -14,7 +14,7 @@ joints: the fillet radii rho_i and rho_o enter only the thickness limit of eq. 1
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,14 +66,6 @@ class Geometry:
     @property
     def tw_mm(self) -> float:
         return self.tw_over_ro * self.ro_mm
-
-    @property
-    def cone_height_mm(self) -> float:
-        """Axial depth of the cone's mid-surface from r_o to r_i."""
-        return (self.ro_mm - self.ri_mm) * math.tan(math.radians(self.theta_deg))
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def _block(p00, p10, p11, p01, nu, nv):

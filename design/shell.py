@@ -271,7 +271,6 @@ class _Tracer:
         self.max_iter = max_iter
         self.steps = 0
         self.newton = 0
-        self.snap_steps = 0  # time steps of the simulated snaps
 
     def _err(self, R, c1):
         return max(np.linalg.norm(R, np.inf) / self.force, abs(c1) / self.ro3)
@@ -394,7 +393,6 @@ class _Tracer:
                                       "failed: the time step fell below 1e-6")
                 continue
             u, p, vel, acc, t = un, pn, v_new, a_new, t + dt
-            self.snap_steps += 1
             dt = min(1.3 * dt, 200.0)
             # near enough to rest for Newton's method to finish it (its basin is the branch
             # the dynamics has settled on)
