@@ -156,6 +156,7 @@ class Engine:
         self.limits = limits
         self.sinks = list(sinks)
         self.pause_requested = False
+        self.abort_requested = False
         self._interrupts = 0
 
     # --- events ------------------------------------------------------------------------------
@@ -178,6 +179,12 @@ class Engine:
             with contextlib.suppress(OSError):
                 os.write(2, b"\npausing at the next checkpoint (Ctrl-C again to abort safely)\n")
         else:
+            # not raised here: a handler can run inside a weakref callback or a finaliser,
+            # where Python prints and drops the exception; the run loop raises it instead
+            self.abort_requested = True
+
+    def _check_abort(self) -> None:
+        if self.abort_requested:
             raise KeyboardInterrupt
 
     # --- the loop ----------------------------------------------------------------------------
@@ -194,6 +201,7 @@ class Engine:
             with self.rig.guarded():
                 result = None
                 while True:
+                    self._check_abort()
                     try:
                         msg = plan.send(result)
                     except StopIteration:
@@ -227,6 +235,7 @@ class Engine:
             direction = 1 if msg.volume_ul > 0 else -1
 
             def sink(s):
+                self._check_abort()  # every step: a second Ctrl-C stops within one
                 if s.p_kpa < self.limits.p_floor_kpa:
                     raise InstrumentError("rig", f"pressure {s.p_kpa:.1f} kPa below the floor "
                                           f"{self.limits.p_floor_kpa:g} kPa",
@@ -284,7 +293,12 @@ class Engine:
         self.emit({"type": "pause", "t_s": self.rig.clock.now()})
         if self.answers.yes or not sys.stdin or not sys.stdin.isatty():
             raise Aborted("paused without an operator to resume: stopped at the checkpoint")
-        input("paused at a checkpoint: Enter resumes, Ctrl-C aborts ")
+        # at the prompt Ctrl-C must interrupt input() itself: Python's own handler does that
+        handler = signal.signal(signal.SIGINT, signal.default_int_handler)
+        try:
+            input("paused at a checkpoint: Enter resumes, Ctrl-C aborts ")
+        finally:
+            signal.signal(signal.SIGINT, handler)
         self.pause_requested = False
         self._interrupts = 0
         self.emit({"type": "resume", "t_s": self.rig.clock.now()})
