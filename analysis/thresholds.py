@@ -127,10 +127,11 @@ def scan(volume, pressure, *, events: bool = True, fit_half: int | None = None,
          min_points: int = 5):
     """Strokes and snap events of a record in one compiled pass (see ``_scan``).
 
-    Returns (strokes, events) arrays in the layout of :func:`snapbench.analysis._scan.scan`.
-    ``fit_half`` overrides the quadratic fit's half-width in points (default: FIT_HALF_UL of
-    volume). Non-finite rows are dropped first. Long records are cut at turning points and
-    the pieces analysed on all cores.
+    Returns (volume, pressure, strokes, events): the record as analysed (non-finite rows
+    dropped, which the stroke indices refer to) and the arrays in the layout of
+    :func:`snapbench.analysis._scan.scan`. ``fit_half`` overrides the quadratic fit's
+    half-width in points (default: FIT_HALF_UL of volume). Long records are cut at turning
+    points and the pieces analysed on all cores.
     """
     v = np.ascontiguousarray(volume, dtype=float)
     p = np.ascontiguousarray(pressure, dtype=float)
@@ -152,7 +153,7 @@ def scan(volume, pressure, *, events: bool = True, fit_half: int | None = None,
         break
     if status == _scan.FLAT:
         raise AnalysisError("the volume never changes: cannot split into strokes")
-    return st, ev
+    return v, p, st, ev
 
 
 def _event(row) -> SnapEvent:
@@ -180,10 +181,7 @@ def split_strokes(volume, pressure, *, min_points: int = 5) -> list[Stroke]:
 
     Repeated volumes stay with their stroke; consecutive strokes share their turning sample.
     """
-    v = np.ascontiguousarray(volume, dtype=float)
-    p = np.ascontiguousarray(pressure, dtype=float)
-    st, ev = scan(v, p, min_points=min_points)
-    return _strokes(v, p, st, ev)
+    return _strokes(*scan(volume, pressure, min_points=min_points))
 
 
 def _sorted(s: Stroke):
@@ -305,9 +303,7 @@ def analyze(volume, pressure, time=None, *, events: bool = False, allvd=None, al
     else:
         aux = None
         v, p = _ordered(volume, pressure, time)
-    st, ev = scan(v, p, events=events or aux is not None, fit_half=fit_half)
-    v = np.ascontiguousarray(v, float)
-    p = np.ascontiguousarray(p, float)
+    v, p, st, ev = scan(v, p, events=events or aux is not None, fit_half=fit_half)
     if st.shape[0] == 0:
         raise AnalysisError("no stroke with at least 5 samples")
     cols = _stroke_columns(st, ev)

@@ -43,7 +43,7 @@ def estimate(v, p, method: str):
         r = T.analyze(v, p, per_cycle="columns", fit_half=half)
         return r["p_max_kpa"], r["p_min_kpa"]
     out = {1: [], -1: []}
-    st, ev = T.scan(v, p, events=False)
+    v, p, st, ev = T.scan(v, p, events=False)
     for a, b, d, _, _, _, jump in st.tolist():
         # the first extremum: the one before the isochoric jump
         end = a + int(ev[jump, _scan.I0]) + 1 if jump >= 0 else b + 1

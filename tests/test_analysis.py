@@ -283,3 +283,15 @@ def test_kernel_matches_the_reference_on_random_wiggles(seed):
     assert [g[0] for g in got] == [r[0] for r in ref]
     for g, r in zip(got, ref):
         assert g[1:] == pytest.approx(r[1:3], rel=1e-9, abs=1e-9)
+
+
+def test_strokes_of_a_record_with_gaps_are_the_cleaned_record():
+    from snapbench.analysis.thresholds import split_strokes
+
+    v, p = record(cycles=2)
+    v[100] = np.nan
+    strokes = split_strokes(v, p)
+    assert all(np.all(np.isfinite(s.volume_ul)) for s in strokes)
+    for s in strokes:  # every event lies on its own stroke
+        lo, hi = s.volume_ul.min(), s.volume_ul.max()
+        assert all(lo <= e.volume_ul <= hi for e in s.events)
