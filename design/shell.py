@@ -240,11 +240,6 @@ class _Bordered:
         return np.r_[b - self.a * dp, dp, dv]
 
 
-def _solve_bordered(K, fp, g, c, rhs):
-    """One solve of the bordered system (see :class:`_Bordered`)."""
-    return _Bordered(K, fp, g, c).solve(rhs)
-
-
 @dataclass
 class _State:
     x: np.ndarray
@@ -282,7 +277,7 @@ class _Tracer:
         K, fp, g = m.tangent(s.x, s.p)
         c = np.zeros(n + 2)
         c[n + 1] = 1.0
-        t = _solve_bordered(K, fp, g, c, np.r_[np.zeros(n), 0.0, direction])
+        t = _Bordered(K, fp, g, c).solve(np.r_[np.zeros(n), 0.0, direction])
         return t / np.linalg.norm(t * self.w)
 
     def segment(self, s: _State, tan: np.ndarray, stop, max_steps: int, record):
@@ -522,14 +517,14 @@ def thresholds(c: Curve) -> dict:
     p = np.r_[c.infl["p"], c.defl["p"][1:]]
     y = np.r_[c.infl["y"], c.defl["y"][1:]]
     try:
-        r = analyze(v, p, y=y, allie=np.r_[c.infl["u"], c.defl["u"][1:]])
+        r = analyze(v, p, y=y, allie=np.r_[c.infl["u"], c.defl["u"][1:]], events=True)
     except AnalysisError:
         r = {}
     cyc = (r.get("cycles") or [{}])[0]
     if cyc.get("p_max_kpa") is not None:
         out["p_max_over_g"] = cyc["p_max_kpa"] / G
-        i = int(np.argmax(c.infl["p"][: max(2, int(np.argmax(c.infl["p"])) + 1)]))
-        out["v_pmax_over_ro3"] = float(c.infl["v"][i] / ro ** 3)
+        first = next(e for e in r["strokes"][0]["events"] if e["kind"] == "isobaric")
+        out["v_pmax_over_ro3"] = first["volume_ul"] / ro ** 3
     if cyc.get("p_min_kpa") is not None:
         out["p_min_over_g"] = cyc["p_min_kpa"] / G
     if cyc.get("dy_pmax_mm") is not None:

@@ -60,8 +60,8 @@ def run_point(point: Point) -> dict:
     import warnings
 
     warnings.filterwarnings("ignore", module="felupe")
-    from .geometry import Geometry, GeometryError
-    from .shell import MODEL_VERSION, ShellModel, SolverError, simulate, thresholds
+    from .geometry import Geometry
+    from .shell import MODEL_VERSION, ShellModel, simulate, thresholds
 
     t0 = time.perf_counter()
     out = {"theta_deg": point.theta_deg, "ts_over_ro": point.ts_over_ro, "mesh": point.mesh,
@@ -75,9 +75,7 @@ def run_point(point: Point) -> dict:
         out["curve"] = {k: {s: np.round(getattr(curve, s)[k], 8).tolist() for s in ("infl", "defl")}
                         for k in ("p", "v", "y")}
         out["status"] = "ok"
-    except (GeometryError, SolverError) as e:
-        out.update(status="failed", reason=f"{type(e).__name__}: {e}")
-    except Exception as e:  # a bug or a numerical blow-up: keep the point and say so
+    except Exception as e:  # bad geometry, solver failure, or a bug: keep the point, say why
         out.update(status="failed", reason=f"{type(e).__name__}: {e}")
     out["seconds"] = round(time.perf_counter() - t0, 2)
     return out

@@ -198,33 +198,32 @@ def design_grid(n_max, n_min, workers, samples, seed, budget_s, out, plot):
         click.echo(f"{n:<3} {worst['alpha']:.4f} (h={worst['h']})   {partial or '-'}")
 
 
-def _pressure_kpa(text: str, name: str) -> float:
-    """'262kPa', '0.262MPa', '2.6bar', '1000Pa' or a bare number of kPa."""
+LENGTH_UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "µm": 1e-3}
+
+
+def _quantity(text: str, name: str, units: dict, default: str, example: str) -> float:
+    """A number with an optional unit from ``units`` (factors to the default unit)."""
     import re
 
-    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(kPa|MPa|Pa|bar)?\s*", text or "", re.IGNORECASE)
-    scale = {"kpa": 1.0, None: 1.0, "mpa": 1000.0, "pa": 1e-3, "bar": 100.0}
+    m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*([^\s0-9.+-]*)\s*", text or "")
+    unit = (m.group(2) if m else "").lower() or default
     try:
-        value = float(m.group(1)) * scale[m.group(2) and m.group(2).lower()] if m else None
-    except ValueError:
+        value = float(m.group(1)) * units[unit] if m else None
+    except (ValueError, KeyError):
         value = None
     if value is None or value != value:
-        raise BadInput(f"{name} {text!r}: give a pressure such as 262kPa, 0.7MPa or 2bar")
+        raise BadInput(f"{name} {text!r}: give a value such as {example}")
     return value
 
 
-def _length_mm(text: str, name: str) -> float:
-    """'10mm', '1cm', '0.01m' or a bare number of mm."""
-    import re
+def _pressure_kpa(text: str, name: str) -> float:
+    from snapbench.analysis.importers import PRESSURE_UNITS
 
-    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*(mm|cm|m|um)?\s*", text or "")
-    if not m:
-        raise BadInput(f"{name} {text!r}: give a length such as 10mm, 1cm or 0.01m")
-    try:
-        value = float(m.group(1))
-    except ValueError:
-        raise BadInput(f"{name} {text!r}: give a length such as 10mm, 1cm or 0.01m") from None
-    return value * {"mm": 1.0, None: 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3}[m.group(2)]
+    return _quantity(text, name, PRESSURE_UNITS, "kpa", "262kPa, 0.7MPa or 2bar")
+
+
+def _length_mm(text: str, name: str) -> float:
+    return _quantity(text, name, LENGTH_UNITS, "mm", "10mm, 1cm or 0.01m")
 
 
 @design.command("simulate")

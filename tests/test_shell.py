@@ -100,6 +100,9 @@ def test_the_cycle_snaps_twice_and_closes(cycle):
     # hysteresis: the deflation snap comes at a smaller volume, and p_min below p_max
     assert r["v_min_over_ro3"] < r["v_max_over_ro3"] and r["p_min_over_g"] < r["p_max_over_g"]
     assert cycle.closure_error < 1e-4  # deflation is back at p = 0 at the starting volume
+    # p_max is read where it happens, not at the end of inflation (which regains it)
+    i = int(np.argmin(np.abs(cycle.infl["v"] - r["v_pmax_over_ro3"] * 1000.0)))
+    assert cycle.infl["p"][i] == pytest.approx(r["p_max_over_g"], rel=0.01)
 
 
 def test_no_silent_jump_to_another_branch(cycle):
