@@ -19,6 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 
+# the converged mesh of the mesh study (docs/shell-model.md): p_max changes by < 1 % at 8 across
+DEFAULT_MESH = 6  # elements across the shell
+DEFAULT_ASPECT = 3.0  # element length along the shell / its thickness
+
+
 class GeometryError(ValueError):
     """An actuator geometry that cannot be built; the message names the parameter."""
 
@@ -102,7 +107,7 @@ class Mesh:
     landmarks: dict  # named coordinates used by the solver (mm)
 
 
-def mesh(g: Geometry, *, n_thick: int = 4, aspect: float = 1.5) -> Mesh:
+def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT) -> Mesh:
     """Quadrilateral mesh with ``n_thick`` elements across the shell and elements about
     ``aspect`` times as long as they are thick along it; the wall gets as many across its
     thickness as needed for square-ish elements."""

@@ -23,9 +23,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .geometry import Geometry, GeometryError, mesh
+from ._axisym import Compiled, parity
+from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
-MODEL_VERSION = "shell-1"  # bump when a change alters results (the study cache keys on it)
+MODEL_VERSION = "shell-2"  # bump when a change alters results (the study cache keys on it)
 
 
 class SolverError(RuntimeError):
@@ -66,7 +67,7 @@ class Curve:
 
     geometry: Geometry
     material: Material
-    infl: dict  # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (mJ) along the inflation stroke
+    infl: dict  # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (elastic energy, mJ) on inflation
     defl: dict  # the same along the deflation stroke, from the largest volume back to zero
     v0: float  # cavity volume of the stress-free state, mm^3
     v_snap_infl: float | None  # isochoric threshold on inflation (first turning in V), mm^3
@@ -76,13 +77,15 @@ class Curve:
     steps: int
     newton: int
     notes: list = field(default_factory=list)
+    dy_snap: float | None = None  # apex travel in the first isochoric snap on inflation, mm
 
 
 class ShellModel:
     """One actuator geometry on one mesh, ready to trace."""
 
-    def __init__(self, g: Geometry, material: Material = Material(), *, n_thick: int = 4,
-                 aspect: float = 1.5):
+    def __init__(self, g: Geometry, material: Material = Material(), *,
+                 n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
+                 backend: str = "auto"):
         import felupe as fem
 
         self.g, self.material = g, material
@@ -118,6 +121,16 @@ class ShellModel:
         self.n = self.dof1.size
         self.njac = 0
         self._fem = fem
+        if backend == "auto":
+            backend = "compiled" if material.model == "neo-hooke" else "felupe"
+        if backend not in ("compiled", "felupe"):
+            raise GeometryError(f"unknown backend {backend!r}: auto, compiled or felupe")
+        if backend == "compiled" and material.model != "neo-hooke":
+            raise GeometryError("the compiled backend evaluates neo-Hooke only; "
+                                "use backend='felupe' for Ogden")
+        self.backend = backend
+        # the same equations, evaluated in one compiled pass (design/_axisym.py)
+        self._c = Compiled(self)
 
     def _inner_boundary(self, rz):
         """Cavity boundary nodes in order: wall (upwards), cone (inwards), cap (to the axis)."""
@@ -144,44 +157,56 @@ class ShellModel:
         st.F = self.field.extract()
 
     def residual(self, x: np.ndarray, p: float) -> np.ndarray:
-        """Out-of-balance force of the free dofs at displacement x and pressure p (kPa)."""
-        self._set(x)
-        self.pressure.update(p)
-        r = self._fem.tools.fun([self.solid, self.pressure], self.field)
-        return np.asarray(r).ravel()[self.dof1]
+        """Out-of-balance force of the free dofs at displacement x and pressure p (kPa);
+        NaN where a cell is turned inside out."""
+        if self.backend == "felupe":
+            self._set(x)
+            self.pressure.update(p)
+            r = self._fem.tools.fun([self.solid, self.pressure], self.field)
+            return np.asarray(r).ravel()[self.dof1]
+        u = self._put(x)
+        if not np.isfinite(self._c.evaluate(u, False)):
+            return np.full(self.n, np.nan)
+        self._c.cavity(u, False)
+        return self._c.internal_force() - p * self._c.load_vector()
 
     def tangent(self, x: np.ndarray, p: float):
-        """(dR/du, dR/dp, dV/du) at the state last passed to :meth:`residual`."""
-        self.pressure.update(p)
-        K = self._fem.tools.jac([self.solid, self.pressure], self.field).tocsr()
+        """(dR/du, dR/dp, dV/du) at displacement x and pressure p."""
         self.njac += 1
-        g = self.load_vector()
-        return K[self.dof1][:, self.dof1], -g, g
+        if self.backend == "felupe":
+            self._set(x)
+            self.pressure.update(p)
+            K = self._fem.tools.jac([self.solid, self.pressure], self.field).tocsr()
+            self._c.cavity(self._put(x), False)
+            g = self._c.load_vector()
+            return K[self.dof1][:, self.dof1], -g, g
+        u = self._put(x)
+        self._c.evaluate(u, True)
+        self._c.cavity(u, True)
+        g = self._c.load_vector()
+        return self._c.stiffness(p), -g, g
 
-    def load_vector(self) -> np.ndarray:
-        """d(work of a unit pressure)/du = dV/du (virtual work), free dofs."""
-        self.pressure.update(1.0)
-        f = self.pressure.assemble.vector(field=self.field_p)
-        f = np.asarray(f.todense()).ravel() * self.pressure.assemble.multiplier
-        return -f[self.dof1]
+    def load_vector(self, x: np.ndarray | None = None) -> np.ndarray:
+        """dV/du (the virtual work of a unit follower pressure), free dofs."""
+        self._c.cavity(self._put(x), False)
+        return self._c.load_vector()
 
     def volume(self, x: np.ndarray | None = None) -> float:
         """Cavity volume (mm^3): V = integral of pi r^2 dz along the deformed inner boundary,
-        exact for the quadratic element edges (3-point Gauss)."""
+        exact for the quadratic element edges."""
+        return self._c.cavity(self._put(x), False)
+
+    def _put(self, x):
         if x is not None:
             self.u.values.ravel()[self.dof1] = x
-        X = self.fmesh.points + self.u.values  # (z, r)
-        r, z = X[self.path_nodes, 1], X[self.path_nodes, 0]
-        ra, rm, rb = r[0:-2:2], r[1:-1:2], r[2::2]
-        za, zm, zb = z[0:-2:2], z[1:-1:2], z[2::2]
-        vol = 0.0
-        for xi, w in ((-math.sqrt(0.6), 5 / 9), (0.0, 8 / 9), (math.sqrt(0.6), 5 / 9)):
-            n0, n1, n2 = xi * (xi - 1) / 2, 1 - xi * xi, xi * (xi + 1) / 2
-            d0, d1, d2 = xi - 0.5, -2 * xi, xi + 0.5
-            rr = n0 * ra + n1 * rm + n2 * rb
-            dz = d0 * za + d1 * zm + d2 * zb
-            vol += w * float(np.sum(np.pi * rr * rr * dz))
-        return vol
+        return self.u.values
+
+    def energy(self, x: np.ndarray) -> float:
+        """Elastic energy stored in the shell at displacement x (mJ = kPa mm^3); NaN for Ogden
+        (evaluated by felupe only)."""
+        if self.material.model != "neo-hooke":
+            return float("nan")
+        return self._c.evaluate(self._put(x), False)
 
     def apex_y(self) -> float:
         """Axial displacement of the cap's top on the axis (mm)."""
@@ -205,19 +230,26 @@ class _Bordered:
     """Solver for [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs.
 
     K is factorised once (sparse LU) and the two border rows are eliminated (Keller's bordering
-    algorithm), so one factorisation serves several right-hand sides (the chord iterations of
-    a corrector). K alone is singular only exactly at a pressure extremum; there the full
-    bordered matrix is factorised instead.
+    algorithm), so one factorisation serves several right-hand sides. K alone is singular only
+    exactly at a pressure extremum; there the full bordered matrix is factorised instead.
+
+    The factorisation also gives the sign of det [[K, fp], [g, 0]] = det K (-g K^-1 fp), which
+    is +1 where the stiffness at fixed volume is positive definite and changes wherever an
+    eigenvalue of it crosses zero: at a turning point in volume or at a bifurcation.
     """
 
     def __init__(self, K, fp, g, c):
         n = self.n = K.shape[0]
         self.fp, self.g, self.c = fp, g, c
         self.lu = self.full = None
+        self.sign = 0  # of det [[K, fp], [g, 0]]: +1 where the volume-controlled state is stable
         try:
             self.lu = _factor(K)
             self.a = self.lu.solve(fp)
             ga, ca = g @ self.a, c[:n] @ self.a
+            lu = self.lu
+            self.sign = int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r)
+                            * parity(lu.perm_c) * np.sign(-ga))
             self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
             if not (np.all(np.isfinite(self.a)) and np.linalg.cond(self.M) < 1e12):
                 self.lu = None
@@ -266,6 +298,10 @@ class _Tracer:
         self.max_iter = max_iter
         self.steps = 0
         self.newton = 0
+        self.sign = 0
+        self.fixed = np.zeros(n + 2)  # third border row dv = 0: the volume is prescribed
+        self.fixed[n + 1] = 1.0
+        self.bifurcations: list = []  # (V, p, stability sign after) where the path branches
 
     def _err(self, R, c1):
         return max(np.linalg.norm(R, np.inf) / self.force, abs(c1) / self.ro3)
@@ -277,13 +313,19 @@ class _Tracer:
         K, fp, g = m.tangent(s.x, s.p)
         c = np.zeros(n + 2)
         c[n + 1] = 1.0
-        t = _Bordered(K, fp, g, c).solve(np.r_[np.zeros(n), 0.0, direction])
+        B = _Bordered(K, fp, g, c)
+        self.sign = B.sign
+        t = B.solve(np.r_[np.zeros(n), 0.0, direction])
         return t / np.linalg.norm(t * self.w)
 
     def segment(self, s: _State, tan: np.ndarray, stop, max_steps: int, record):
-        """Follow the path from s along tan until stop(state, tangent) is true or the volume
-        turns (returns the state, its tangent and whether it ended at a turning point)."""
+        """Follow the path from s along tan (from :meth:`tangent`) until stop(state, tangent)
+        is true or the volume turns. Returns the state, its tangent and whether it ended at a
+        turning point (the state returned is then the first past it). Where the stability at
+        fixed volume changes while the volume goes on (a bifurcation, which this path passes
+        straight through) the state is noted in :attr:`bifurcations`."""
         m, n, w = self.m, self.n, self.w
+        last = sign = self.sign
         ds = 0.5 * self.ds_max
         for _ in range(max_steps):
             self.steps += 1
@@ -293,8 +335,7 @@ class _Tracer:
                 xi, pi, vi = trial[:n].copy(), trial[n], trial[n + 1]
                 cw = tan * w * w
                 ok = False
-                its = 0
-                nfact = 0
+                its = nfact = 0
                 for its in range(1, 2 * self.max_iter + 1):
                     R = m.residual(xi, pi)
                     if not np.all(np.isfinite(R)):
@@ -309,9 +350,11 @@ class _Tracer:
                     nfact += 1
                     K, fp, g = m.tangent(xi, pi)
                     try:
-                        d = _Bordered(K, fp, g, cw).solve(-np.r_[R, c1, c2])
+                        B = _Bordered(K, fp, g, cw)
+                        d = B.solve(-np.r_[R, c1, c2])
                     except (RuntimeError, np.linalg.LinAlgError):
                         break
+                    sign = B.sign  # at the last iterate: within tolerance of the solution
                     if not np.all(np.isfinite(d)):
                         break
                     xi += d[:n]
@@ -331,6 +374,9 @@ class _Tracer:
             s = _State(xi, pi, vi)
             if turned:
                 return s, new, True
+            if sign * last < 0:
+                self.bifurcations.append((s.v, s.p, sign))
+            last = sign or last
             record(s)
             tan = new
             if stop(s, tan):
@@ -342,12 +388,12 @@ class _Tracer:
     def snap(self, s: _State, dv: float, max_steps: int = 2000) -> _State:
         """The isochoric snap from the turning point s, simulated: the volume moves on by dv
         (a ramp over 20 time units) and the shell, given a small mass and damping, moves
-        dynamically (Newmark, with numerical dissipation) until it rests; a static Newton
-        solve at that volume finishes it. The time step halves when a step fails (an element
-        turning inside out, Newton not converging) and grows after a success."""
+        dynamically (Newmark, with numerical dissipation) until a static Newton solve from
+        where it has got to converges to a stable equilibrium at that volume. The time step
+        halves when a step fails (an element turning inside out, Newton not converging) and
+        grows after a success."""
         m, n = self.m, self.n
         beta, gamma = 0.3025, 0.6  # Newmark with numerical damping of high frequencies
-        m.residual(s.x, s.p)
         K, fp, g = m.tangent(s.x, s.p)
         mass = 1e-3 * np.abs(K.diagonal())  # light: quasi-static until the fold lets go
         damping = 0.1
@@ -356,6 +402,7 @@ class _Tracer:
         vel = np.zeros(n)
         acc = np.zeros(n)
         t, dt, ramp = 0.0, 1.0, 20.0
+        probe = 0.05 * m.g.ro_mm  # try to come to rest once this slow (mm per time step)
         for _ in range(max_steps):
             vt = s.v + dv * min(1.0, (t + dt) / ramp)
             un, pn, ok = u.copy(), p, False
@@ -366,18 +413,16 @@ class _Tracer:
                 if not np.all(np.isfinite(R)):
                     break
                 Fd = mass * (a_new + damping * v_new) + R
-                c1 = m.volume(un) - vt
+                c1 = m.volume() - vt
                 if self._err(Fd, c1) < 100 * self.tol:  # the motion needs no more; rest does
                     ok = True
                     break
                 K, fp, g = m.tangent(un, pn)
                 self.newton += 1
                 J = K + M * (1 / (beta * dt * dt) + damping * gamma / (beta * dt))
-                A = sp.bmat([[J, sp.csr_matrix(fp[:, None])],
-                             [sp.csr_matrix(g[None, :]), None]], format="csc")
                 try:
-                    d = spla.splu(A).solve(-np.r_[Fd, c1])
-                except RuntimeError:
+                    d = _Bordered(J, fp, g, self.fixed).solve(-np.r_[Fd, c1, 0.0])
+                except (RuntimeError, np.linalg.LinAlgError):
                     break
                 un += d[:n]
                 pn += d[n]
@@ -389,28 +434,39 @@ class _Tracer:
                 continue
             u, p, vel, acc, t = un, pn, v_new, a_new, t + dt
             dt = min(1.3 * dt, 200.0)
-            # near enough to rest for Newton's method to finish it (its basin is the branch
-            # the dynamics has settled on)
-            if t > ramp and np.linalg.norm(vel) * dt < 1e-3 * m.g.ro_mm and \
-                    self._err(m.residual(u, p), 0.0) < 1e4 * self.tol:
-                break
-        else:
-            raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) did not "
-                              f"come to rest in {max_steps} time steps")
-        # static equilibrium at the final volume
-        vt = s.v + dv
-        for _it in range(self.max_iter + 4):
+            creep = np.abs(vel).max() * dt
+            if t > ramp and creep < probe:
+                rest = self._rest(u, p, s.v + dv)
+                if rest is not None:
+                    return rest
+                probe = 0.3 * creep  # not yet: try again once it has slowed down more
+        raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) did not "
+                          f"come to rest in {max_steps} time steps")
+
+    def _rest(self, u, p, vt) -> _State | None:
+        """Static Newton at volume vt from (u, p): the equilibrium if it converges to a stable
+        one (the sign of the last factorisation), else None."""
+        m, n = self.m, self.n
+        u = u.copy()
+        sign = 0
+        for _it in range(self.max_iter):
             R = m.residual(u, p)
-            c1 = m.volume(u) - vt
+            if not np.all(np.isfinite(R)):
+                return None
+            c1 = m.volume() - vt
             if self._err(R, c1) < self.tol:
-                return _State(u, p, vt)
+                return _State(u, p, vt) if sign > 0 else None
             K, fp, g = m.tangent(u, p)
             self.newton += 1
-            A = sp.bmat([[K, sp.csr_matrix(fp[:, None])], [sp.csr_matrix(g[None, :]), None]],
-                        format="csc")
-            d = spla.splu(A).solve(-np.r_[R, c1])
-            u, p = u + d[:n], p + d[n]
-        raise SolverError("the state the snap came to rest in is not a static equilibrium")
+            try:
+                B = _Bordered(K, fp, g, self.fixed)
+                d = B.solve(-np.r_[R, c1, 0.0])
+            except (RuntimeError, np.linalg.LinAlgError):
+                return None
+            sign = B.sign
+            u += d[:n]
+            p += d[n]
+        return None
 
 
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
@@ -421,116 +477,200 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     isochoric snap: ▶ on inflation, ◀ on deflation) the stroke leaves the branch the way the
     experiment does: the volume moves on by 0.02 r_o^3 while the shell, given a small mass and
     damping, moves dynamically until it rests on another branch (:meth:`_Tracer.snap`); the
-    stroke goes on from there. Inflation stops 0.15 r_o^3 past its last snap (3 r_o^3 without
-    one); deflation at zero added volume, where the pressure and volume left are the closure
-    error. ``until="pmax"`` stops inflation once the pressure has fallen 5 % below its maximum
-    (for studies of p_max alone).
+    stroke goes on from there. Inflation stops where the pressure is back above its maximum
+    after the first snap, at the next turning point, or 1 r_o^3 past the snap (3 r_o^3
+    without one); deflation at zero
+    added volume, where the pressure and volume left are the closure error. Bifurcations, where
+    the stability at fixed volume changes without a turn (read off the sign of the factorised
+    Jacobian), are passed through and listed in the notes. ``until="pmax"`` stops inflation
+    at its first snap or once the pressure has fallen 5 % below its maximum (for studies of
+    p_max alone).
     """
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
     ro3, G = T.ro3, T.G
     x = np.zeros(model.n)
     v0 = model.volume(x)
-    rows = {"infl": [(0.0, 0.0, 0.0)], "defl": []}
+    rows = {"infl": [(0.0, 0.0, 0.0, 0.0)], "defl": []}
     notes: list = []
 
-    def rec(name):
-        return lambda s: rows[name].append((s.p, s.v - v0, model.apex_y()))
+    def row(s):
+        return (s.p, s.v - v0, model.apex_y(), model.energy(s.x))
 
-    s = _State(x, 0.0, v0)
-    tan = T.tangent(s, +1.0)
+    def rec(name):
+        return lambda s: rows[name].append(row(s))
+
     peak = [0.0]
+    snaps = {"infl": [], "defl": []}  # volumes (added) where each stroke's snaps started
+    jumps = {"infl": [], "defl": []}  # the apex travel in each (mm)
+
+    def stroke(s, direction, stop, name, last_snap=False):
+        """Trace a stroke from s, snapping at every turning point in volume (with
+        ``last_snap``, ending at the second one instead)."""
+        while True:
+            tan = T.tangent(s, direction)
+            s, tan, turned = T.segment(s, tan, stop, max_steps, rec(name))
+            if not turned or (last_snap and snaps[name]):
+                return s
+            snaps[name].append(s.v - v0)
+            y_before = model.apex_y()
+            s = T.snap(s, direction * 0.02 * ro3)
+            jumps[name].append(model.apex_y() - y_before)
+            rows[name].append(row(s))
+            if stop(s, None):
+                return s
 
     def stop_inflation(st, t):
-        peak[0] = max(peak[0], st.p)
-        if until == "pmax" and st.p < 0.95 * peak[0]:
-            return True
+        if not snaps["infl"]:
+            peak[0] = max(peak[0], st.p)
+        if until == "pmax":
+            return st.p < 0.95 * peak[0] or bool(snaps["infl"])
+        if snaps["infl"]:
+            # past the snap until the pressure is back above p_max (where the isobaric snap of
+            # a pressure-controlled inflation lands: its stroke and volume jump) or 1 r_o^3 on
+            return st.v >= v0 + snaps["infl"][-1] + ro3 or st.p >= 1.01 * peak[0]
         return st.v >= v0 + 3.0 * ro3
 
-    s, tan, turned = T.segment(s, tan, stop_inflation, max_steps, rec("infl"))
-    if until == "pmax":
-        turned = False
-    v_snap_up = s.v - v0 if turned else None
-    v_snap_down = None
+    # inflation ends at a second turning point: the everted branch has been reached, and the
+    # folds beyond it cost snaps that no threshold needs
+    s = stroke(_State(x, 0.0, v0), +1.0, stop_inflation, "infl", last_snap=True)
     closure = float("nan")
-    everted = None
-    if turned:
-        everted = T.snap(s, 0.02 * ro3)
-    elif until == "cycle":
-        # no fold in volume: volume-controlled deflation retraces the same equilibria
+    if until == "cycle" and not snaps["infl"]:
+        # no instability: volume-controlled deflation retraces the same equilibria
         notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap; "
                      "deflation retraces inflation")
         rows["defl"] = rows["infl"][::-1]
         closure = 0.0
-    if everted is not None:
-        s = everted
-        rows["infl"].append((s.p, s.v - v0, model.apex_y()))
-        # on past the snap until the pressure is back above p_max (where the isobaric snap of a
-        # pressure-controlled inflation lands: its stroke and volume jump) or 1 r_o^3 further
-        v_end = s.v + 1.0 * ro3
-        tan = T.tangent(s, +1.0)
-        s, tan, turned = T.segment(s, tan, lambda st, t: st.v >= v_end or st.p >= 1.01 * peak[0],
-                                   max_steps, rec("infl"))
+    elif until == "cycle":
         rows["defl"].append(rows["infl"][-1])
-        while True:
-            tan = T.tangent(s, -1.0)
-            s, tan, turned = T.segment(s, tan, lambda st, t: st.v <= v0, max_steps, rec("defl"))
-            if not turned:
-                break
-            v_snap_down = s.v - v0  # the last one returns to the inflation branch: ◀
-            s = T.snap(s, -0.02 * ro3)
-            rows["defl"].append((s.p, s.v - v0, model.apex_y()))
+        s = stroke(s, -1.0, lambda st, t: st.v <= v0, "defl")
         d = rows["defl"]
         if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
             a, b = d[-2], d[-1]
             f = a[1] / (a[1] - b[1])
-            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(3))
+            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4))
         closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
+    for v, p, sign in T.bifurcations:
+        notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
+                     f"at V/r_o^3 = {(v - v0) / ro3:.4f}, p/G = {p / G:.5f} (a bifurcation "
+                     "this axisymmetric path passes through)")
+    v_snap_up = snaps["infl"][0] if snaps["infl"] and until == "cycle" else None
+    v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
     for name, r in rows.items():
-        arr = np.array(r, dtype=float).reshape(-1, 3)
-        p, v = arr[:, 0], arr[:, 1]
-        u = np.r_[0.0, np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(v))] if p.size else p
-        out[name] = {"p": p, "v": v, "y": arr[:, 2], "u": u}
-    if out["defl"]["u"].size:
-        out["defl"]["u"] = out["defl"]["u"] + out["infl"]["u"][-1]
+        arr = np.array(r, dtype=float).reshape(-1, 4)
+        out[name] = {"p": arr[:, 0], "v": arr[:, 1], "y": arr[:, 2], "u": arr[:, 3]}
+    if not np.all(np.isfinite(out["infl"]["u"])):
+        # no energy evaluation (Ogden): the pressure's work, equal to it on quasi-static paths
+        u0 = 0.0
+        for name in ("infl", "defl"):
+            d = out[name]
+            p, v = d["p"], d["v"]
+            d["u"] = u0 + np.r_[0.0, np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(v))][:p.size]
+            u0 = d["u"][-1] if p.size else u0
     return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
-                 closure, time.perf_counter() - t0, T.steps, T.newton, notes)
+                 closure, time.perf_counter() - t0, T.steps, T.newton, notes,
+                 jumps["infl"][0] if jumps["infl"] else None)
+
+
+def _extremum(v, p, kind, floor):
+    """First local maximum (kind=+1) or minimum (-1) of p along a traced stroke that stands
+    out by ``floor`` from the stroke's start, refined by the parabola through it and its
+    neighbours: (index, v, p), or None. The traced path is an equilibrium to 1e-8, so any
+    extremum is a real one; the floor only skips the start of a stroke."""
+    q = kind * np.asarray(p)
+    for i in range(1, q.size - 1):
+        if q[i] >= q[i - 1] and q[i] > q[i + 1] and q[i] - q[0] > floor:
+            x0, x1, x2 = v[i - 1], v[i], v[i + 1]
+            y0, y1, y2 = q[i - 1], q[i], q[i + 1]
+            den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+            A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+            B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+            if A < 0:
+                xa = min(max(-B / (2 * A), min(x0, x2)), max(x0, x2))
+                return i, xa, kind * _parabola(x0, x1, x2, y0, y1, y2, xa)
+            return i, x1, kind * y1
+    return None
+
+
+def _parabola(x0, x1, x2, y0, y1, y2, x):
+    """Lagrange parabola through three points, at x."""
+    return (y0 * (x - x1) * (x - x2) / ((x0 - x1) * (x0 - x2))
+            + y1 * (x - x0) * (x - x2) / ((x1 - x0) * (x1 - x2))
+            + y2 * (x - x0) * (x - x1) / ((x2 - x0) * (x2 - x1)))
+
+
+def _crossing(v, p, level, start):
+    """Linear interpolation weight where p first reaches ``level`` from below after index
+    ``start``: (i, f) with the crossing between rows i and i + 1, or None."""
+    for i in range(start, len(p) - 1):
+        if p[i] < level <= p[i + 1]:
+            return i, (level - p[i]) / (p[i + 1] - p[i])
+    return None
 
 
 def thresholds(c: Curve) -> dict:
     """Normalised thresholds of a simulated cycle (None where the curve lacks them).
 
-    The isobaric thresholds come from the same analysis as measured records (``analysis``,
-    S5.1: the first prominent maximum on inflation, the first prominent minimum on deflation,
-    each a quadratic apex), so a wiggle of the traced path is not taken for a snap; the
-    isochoric thresholds are the turning points in volume where the simulated snaps started.
-    The stroke is the apex travel of the isobaric snap on inflation (from p_max to where the
-    everted branch regains p_max).
+    Isobaric (S5.1, under pressure control): p_max is the first pressure maximum on
+    inflation, p_min the first minimum on deflation. Their snaps (ΔV, Δy, released energy ΔU =
+    p ΔV - change of internal energy) run from there to where the other branch first reaches
+    the same pressure: the everted branch after the isochoric snap for p_max, the inflation
+    branch for p_min. Isochoric: the turning points in volume where the simulated snaps
+    started. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
+    r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``.
     """
-    from snapbench.analysis.thresholds import AnalysisError, analyze
-
     G, ro = c.material.g_kpa, c.geometry.ro_mm
-    out = {"p_max_over_g": None, "p_min_over_g": None, "v_max_over_ro3": None,
-           "v_min_over_ro3": None, "stroke_pmax_over_ro": None, "v_pmax_over_ro3": None}
-    v = np.r_[c.infl["v"], c.defl["v"][1:]]
-    p = np.r_[c.infl["p"], c.defl["p"][1:]]
-    y = np.r_[c.infl["y"], c.defl["y"][1:]]
-    try:
-        r = analyze(v, p, y=y, allie=np.r_[c.infl["u"], c.defl["u"][1:]], events=True)
-    except AnalysisError:
-        r = {}
-    cyc = (r.get("cycles") or [{}])[0]
-    if cyc.get("p_max_kpa") is not None:
-        out["p_max_over_g"] = cyc["p_max_kpa"] / G
-        first = next(e for e in r["strokes"][0]["events"] if e["kind"] == "isobaric")
-        out["v_pmax_over_ro3"] = first["volume_ul"] / ro ** 3
-    if cyc.get("p_min_kpa") is not None:
-        out["p_min_over_g"] = cyc["p_min_kpa"] / G
-    if cyc.get("dy_pmax_mm") is not None:
-        out["stroke_pmax_over_ro"] = cyc["dy_pmax_mm"] / ro
+    ro3 = ro ** 3
+    keys = ("p_max_over_g", "p_min_over_g", "v_max_over_ro3", "v_min_over_ro3",
+            "stroke_pmax_over_ro", "v_pmax_over_ro3", "dy_snap_over_ro", "dv_pmax_over_ro3",
+            "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
+            "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2")
+    out = dict.fromkeys(keys)
+    fi, fd = c.infl, c.defl
+    floor = 1e-4 * G
+
+    def interp(arr, i, f):
+        return float(arr[i] + f * (arr[i + 1] - arr[i]))
+
+    def slope(d, i):
+        j0, j1 = max(i - 1, 0), min(i + 1, len(d["v"]) - 1)
+        return float((d["y"][j1] - d["y"][j0]) / (d["v"][j1] - d["v"][j0]))
+
+    up = _extremum(fi["v"], fi["p"], +1, floor)
+    if up is not None:
+        i, vx, px = up
+        out["p_max_over_g"], out["v_pmax_over_ro3"] = px / G, vx / ro3
+        out["dpdf_pmax_ro2"] = slope(fi, i) * ro ** 2
+        if c.v_snap_infl is not None:
+            after = int(np.searchsorted(fi["v"][i:] > c.v_snap_infl + 1e-9 * ro3, True)) + i
+            hit = _crossing(fi["v"], fi["p"], px, after)
+            if hit is not None:
+                j, f = hit
+                yx, ux = (float(np.interp(vx, fi["v"][:i + 2], fi[k][:i + 2])) for k in "yu")
+                dv = interp(fi["v"], j, f) - vx
+                out["dv_pmax_over_ro3"] = dv / ro3
+                out["stroke_pmax_over_ro"] = (interp(fi["y"], j, f) - yx) / ro
+                out["du_pmax_over_g_ro3"] = (px * dv - (interp(fi["u"], j, f) - ux)) / (G * ro3)
+    down = _extremum(fd["v"], fd["p"], -1, floor) if fd["p"].size > 2 else None
+    if down is not None and c.v_snap_infl is not None:
+        i, vx, px = down
+        out["p_min_over_g"], out["v_pmin_over_ro3"] = px / G, vx / ro3
+        out["dpdf_pmin_ro2"] = slope(fd, i) * ro ** 2
+        hit = _crossing(fi["v"], fi["p"], px, 0)  # the inflation branch, rising from p = 0
+        if hit is not None and px > 0:
+            j, f = hit
+            yx = float(np.interp(-vx, -fd["v"][:i + 2], fd["y"][:i + 2]))
+            ux = float(np.interp(-vx, -fd["v"][:i + 2], fd["u"][:i + 2]))
+            dv = vx - interp(fi["v"], j, f)
+            out["dv_pmin_over_ro3"] = dv / ro3
+            out["dy_pmin_over_ro"] = (yx - interp(fi["y"], j, f)) / ro
+            # deflation releases: the internal energy given up beyond the fluid's work p dV
+            out["du_pmin_over_g_ro3"] = ((ux - interp(fi["u"], j, f)) - px * dv) / (G * ro3)
     if c.v_snap_infl is not None:
-        out["v_max_over_ro3"] = c.v_snap_infl / ro ** 3
+        out["v_max_over_ro3"] = c.v_snap_infl / ro3
+    if c.dy_snap is not None:
+        out["dy_snap_over_ro"] = c.dy_snap / ro
     if c.v_snap_defl is not None:
-        out["v_min_over_ro3"] = c.v_snap_defl / ro ** 3
+        out["v_min_over_ro3"] = c.v_snap_defl / ro3
     return out

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .geometry import DEFAULT_MESH
+
 DEFAULT_GRID = {"theta_deg": (20.0, 55.0, 2.5), "ts_over_ro": (0.05, 0.20, 0.01)}
 
 
@@ -28,7 +30,7 @@ class StudyError(ValueError):
 class Point:
     theta_deg: float
     ts_over_ro: float
-    mesh: int = 4
+    mesh: int = DEFAULT_MESH
 
     def key(self) -> str:
         from .shell import MODEL_VERSION
@@ -51,7 +53,8 @@ def axis(spec) -> np.ndarray:
     return np.round(np.arange(a, b + 0.5 * s, s), 6)
 
 
-def grid_points(theta=DEFAULT_GRID["theta_deg"], ts=DEFAULT_GRID["ts_over_ro"], mesh: int = 4):
+def grid_points(theta=DEFAULT_GRID["theta_deg"], ts=DEFAULT_GRID["ts_over_ro"],
+                mesh: int = DEFAULT_MESH):
     return [Point(float(t), float(r), mesh) for t in axis(theta) for r in axis(ts)]
 
 
@@ -136,5 +139,7 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
 
 
 def write_dataset(results: list[dict], path: str | Path, provenance: dict) -> None:
-    """The study as one JSON file: provenance and every point (curves included)."""
-    Path(path).write_text(json.dumps({"provenance": provenance, "points": results}))
+    """The study as one JSON file: provenance and every point's thresholds (the curves stay
+    in the cache: the dataset ships in the repository and the chart needs the numbers only)."""
+    points = [{k: v for k, v in r.items() if k != "curve"} for r in results]
+    Path(path).write_text(json.dumps({"provenance": provenance, "points": points}, indent=0))

@@ -13,6 +13,7 @@ import time
 import click
 
 from . import __version__
+from .design.geometry import DEFAULT_MESH
 
 EXIT_NO_SOLUTION = 1
 EXIT_BAD_INPUT = 2
@@ -230,7 +231,7 @@ def _length_mm(text: str, name: str) -> float:
 @click.option("--theta", "theta_deg", required=True, type=float, help="Cone angle theta_s (deg).")
 @click.option("--ts-ratio", required=True, type=float, help="Shell thickness t_s / r_o.")
 @click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
-@click.option("--mesh", "n_thick", default=4, show_default=True, type=click.IntRange(1, 16),
+@click.option("--mesh", "n_thick", default=DEFAULT_MESH, show_default=True, type=click.IntRange(1, 16),
               help="Elements across the shell thickness (docs/shell-model.md: mesh study).")
 @click.option("--g", "g_text", default="1kPa", show_default=True,
               help="Shear modulus G (pressures scale with it; p/G does not).")
@@ -299,7 +300,7 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json)
               "0.05-0.20 by 0.01 (--theta/--ts override its axes).")
 @click.option("--theta", "theta_axis", default=None, help="Own theta axis, start:stop:step (deg).")
 @click.option("--ts", "ts_axis", default=None, help="Own t_s/r_o axis, start:stop:step.")
-@click.option("--mesh", default=4, show_default=True, type=click.IntRange(1, 16),
+@click.option("--mesh", default=DEFAULT_MESH, show_default=True, type=click.IntRange(1, 16),
               help="Elements across the shell thickness.")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256),
               help="Local processes.")

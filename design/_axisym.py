@@ -1,0 +1,318 @@
+"""Compiled evaluation of the shell model's residual and tangent (neo-Hooke, mean dilatation).
+
+felupe defines the model (:class:`snapbench.design.shell.ShellModel` builds its region, field
+and quadrature); this module evaluates exactly the same equations in one compiled pass over
+the cells, because felupe's general einsum pipeline spends ~20 ms per Newton iteration on a
+few hundred cells, most of it call overhead. ``tests/test_shell.py`` checks that both agree.
+
+The discrete potential is that of felupe's ``SolidBodyNearlyIncompressible`` evaluated at its
+own state (a three-field u-p-J formulation with cell-wise constant p and J, condensed):
+
+    Pi(u) = sum_cells [ int psi_iso(F) dV + K/2 (v_e - V_e)^2 / V_e ]  -  p_cav * V_cav(u)
+
+with psi_iso = G/2 (J^(-2/3) tr C - 3), dV = 2 pi R dA, v_e the deformed cell volume and
+V_cav the cavity volume (the follower pressure's potential in axisymmetry). Coordinates follow
+felupe's axisymmetric convention: component 0 axial (z), component 1 radial (r).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# Gauss-Legendre on [-1, 1], 3 points: exact for the cavity-volume integrand (degree 5)
+_XI = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
+_WXI = np.array([5 / 9, 8 / 9, 5 / 9])
+
+
+@njit(cache=True)
+def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
+    """Cell forces fe (ncell, 18) and, if want_k, stiffnesses ke (ncell, 18, 18), in place.
+
+    u: nodal displacements (nnode, 2); conn: (ncell, 9); dhdX: (ncell, nqp, 9, 2) shape
+    gradients in the undeformed configuration; h: (nqp, 9) shape values; R: (ncell, nqp)
+    undeformed radius; dA: (ncell, nqp) = 2 pi R x plane area weight; V: (ncell,) undeformed
+    cell volumes; mu (= G) and bulk in kPa. Returns the internal energy (mJ); NaN if a cell
+    is turned inside out (J <= 0 at a quadrature point).
+    """
+    ncell, nqp = R.shape
+    f = np.empty(5)
+    Jf = np.empty(5)
+    P = np.empty(5)
+    C = np.empty((5, 5))
+    B = np.empty((5, 18))
+    D = np.empty((5, 18))
+    hv = np.empty(18)
+    fq = np.empty((nqp, 5))
+    energy = 0.0
+    for e in range(ncell):
+        # pass 1: deformation gradient (F00, F01, F10, F11, F22) and the cell's volume
+        v = 0.0
+        for q in range(nqp):
+            a = 1.0
+            b = 0.0
+            c = 0.0
+            d = 1.0
+            ur = 0.0
+            for n in range(9):
+                k = conn[e, n]
+                g0 = dhdX[e, q, n, 0]
+                g1 = dhdX[e, q, n, 1]
+                a += u[k, 0] * g0
+                b += u[k, 0] * g1
+                c += u[k, 1] * g0
+                d += u[k, 1] * g1
+                ur += u[k, 1] * h[q, n]
+            fq[q, 0] = a
+            fq[q, 1] = b
+            fq[q, 2] = c
+            fq[q, 3] = d
+            fq[q, 4] = 1.0 + ur / R[e, q]
+            J = (a * d - b * c) * fq[q, 4]
+            if not J > 0.0:
+                return np.nan
+            v += J * dA[e, q]
+        p = bulk * (v / V[e] - 1.0)
+        energy += 0.5 * bulk * (v - V[e]) ** 2 / V[e]
+        for i in range(18):
+            fe[e, i] = 0.0
+            hv[i] = 0.0
+        if want_k:
+            for i in range(18):
+                for j in range(18):
+                    ke[e, i, j] = 0.0
+        # pass 2: forces, the cell's dJ vector and the stiffness
+        for q in range(nqp):
+            for i in range(5):
+                f[i] = fq[q, i]
+            a, b, c, d, ee = f[0], f[1], f[2], f[3], f[4]
+            det2 = a * d - b * c
+            J = det2 * ee
+            Jf[0] = ee * d
+            Jf[1] = -ee * c
+            Jf[2] = -ee * b
+            Jf[3] = ee * a
+            Jf[4] = det2
+            I1 = a * a + b * b + c * c + d * d + ee * ee
+            g = J ** (-2.0 / 3.0)
+            g1 = -2.0 / 3.0 * g / J
+            g2 = 10.0 / 9.0 * g / (J * J)
+            w = dA[e, q]
+            energy += 0.5 * mu * (g * I1 - 3.0) * w
+            for i in range(5):
+                P[i] = 0.5 * mu * (g1 * I1 * Jf[i] + 2.0 * g * f[i]) + p * Jf[i]
+            # B maps the cell dofs (node n, component k -> 2 n + k) to the five components
+            for i in range(5):
+                for j in range(18):
+                    B[i, j] = 0.0
+            for n in range(9):
+                g0 = dhdX[e, q, n, 0]
+                gg = dhdX[e, q, n, 1]
+                B[0, 2 * n] = g0
+                B[1, 2 * n] = gg
+                B[2, 2 * n + 1] = g0
+                B[3, 2 * n + 1] = gg
+                B[4, 2 * n + 1] = h[q, n] / R[e, q]
+            for j in range(18):
+                s = 0.0
+                t = 0.0
+                for i in range(5):
+                    s += P[i] * B[i, j]
+                    t += Jf[i] * B[i, j]
+                fe[e, j] += s * w
+                hv[j] += t * w
+            if want_k:
+                # d2W/df2 of G/2 (J^-2/3 I1 - 3) + p J at fixed p
+                for i in range(5):
+                    for j in range(5):
+                        C[i, j] = 0.5 * mu * (g2 * I1 * Jf[i] * Jf[j]
+                                              + 2.0 * g1 * (f[i] * Jf[j] + Jf[i] * f[j]))
+                    C[i, i] += mu * g
+                cq = 0.5 * mu * g1 * I1 + p  # times d2J/df2
+                C[0, 3] += cq * ee
+                C[3, 0] += cq * ee
+                C[0, 4] += cq * d
+                C[4, 0] += cq * d
+                C[1, 2] -= cq * ee
+                C[2, 1] -= cq * ee
+                C[1, 4] -= cq * c
+                C[4, 1] -= cq * c
+                C[2, 4] -= cq * b
+                C[4, 2] -= cq * b
+                C[3, 4] += cq * a
+                C[4, 3] += cq * a
+                for i in range(5):
+                    for j in range(18):
+                        s = 0.0
+                        for k in range(5):
+                            s += C[i, k] * B[k, j]
+                        D[i, j] = s * w
+                for i in range(18):
+                    for j in range(18):
+                        s = 0.0
+                        for k in range(5):
+                            s += B[k, i] * D[k, j]
+                        ke[e, i, j] += s
+        if want_k:
+            kv = bulk / V[e]
+            for i in range(18):
+                for j in range(18):
+                    ke[e, i, j] += kv * hv[i] * hv[j]
+    return energy
+
+
+@njit(cache=True)
+def cavity(x, path, want_h, grad, hess):
+    """Cavity volume V = int pi r^2 dz along the deformed inner boundary (quadratic edges,
+    3-point Gauss: exact), its gradient (len(path), 2) and, if want_h, its Hessian
+    (nedge, 6, 6) per edge, in place. x: deformed nodal coordinates (nnode, 2) as (z, r);
+    path: boundary nodes in order, edges (path[2k], path[2k+1], path[2k+2])."""
+    npath = path.size
+    for i in range(npath):
+        grad[i, 0] = 0.0
+        grad[i, 1] = 0.0
+    vol = 0.0
+    N = np.empty(3)
+    dN = np.empty(3)
+    for k in range(npath // 2):
+        i0 = 2 * k
+        z0, z1, z2 = x[path[i0], 0], x[path[i0 + 1], 0], x[path[i0 + 2], 0]
+        r0, r1, r2 = x[path[i0], 1], x[path[i0 + 1], 1], x[path[i0 + 2], 1]
+        if want_h:
+            for i in range(6):
+                for j in range(6):
+                    hess[k, i, j] = 0.0
+        for q in range(3):
+            xi = _XI[q]
+            w = _WXI[q] * math.pi
+            N[0] = xi * (xi - 1.0) / 2.0
+            N[1] = 1.0 - xi * xi
+            N[2] = xi * (xi + 1.0) / 2.0
+            dN[0] = xi - 0.5
+            dN[1] = -2.0 * xi
+            dN[2] = xi + 0.5
+            r = N[0] * r0 + N[1] * r1 + N[2] * r2
+            dz = dN[0] * z0 + dN[1] * z1 + dN[2] * z2
+            vol += w * r * r * dz
+            for a in range(3):
+                grad[i0 + a, 0] += w * r * r * dN[a]
+                grad[i0 + a, 1] += w * 2.0 * r * N[a] * dz
+            if want_h:
+                # local dofs 2 a (z) and 2 a + 1 (r)
+                for a in range(3):
+                    for b in range(3):
+                        hess[k, 2 * a + 1, 2 * b + 1] += w * 2.0 * N[a] * N[b] * dz
+                        hess[k, 2 * a + 1, 2 * b] += w * 2.0 * r * N[a] * dN[b]
+                        hess[k, 2 * a, 2 * b + 1] += w * 2.0 * r * dN[a] * N[b]
+    return vol
+
+
+@njit(cache=True)
+def scatter(values, index, out):
+    """out[index[i]] += values[i] for index[i] >= 0 (out zeroed first)."""
+    for i in range(out.size):
+        out[i] = 0.0
+    for i in range(values.size):
+        k = index[i]
+        if k >= 0:
+            out[k] += values[i]
+
+
+class Compiled:
+    """The residual, tangent and cavity volume of a :class:`ShellModel` (neo-Hooke only),
+    evaluated by the kernels above; the sparsity pattern and scatter maps are built once."""
+
+    def __init__(self, model):
+        import scipy.sparse as sp
+
+        u = model.u
+        region = u.region
+        self.conn = np.ascontiguousarray(model.fmesh.cells, dtype=np.int64)
+        self.points = np.ascontiguousarray(model.fmesh.points, dtype=float)
+        self.dhdX = np.ascontiguousarray(region.dhdX.transpose(3, 2, 0, 1))
+        self.h = np.ascontiguousarray(region.h[:, :, 0].T)
+        self.R = np.ascontiguousarray(u.radius.T)
+        self.dA = np.ascontiguousarray((2 * np.pi * u.radius * region.dV).T)
+        self.V = self.dA.sum(axis=1)
+        self.mu = float(model.material.g_kpa)
+        self.bulk = float(model.material.bulk_ratio * model.material.g_kpa)
+        self.path = np.ascontiguousarray(model.path_nodes, dtype=np.int64)
+        nnode, ncell = self.points.shape[0], self.conn.shape[0]
+        ndof = 2 * nnode
+        free = np.full(ndof, -1, dtype=np.int64)
+        free[model.dof1] = np.arange(model.dof1.size)
+        self.n = n = model.dof1.size
+        edof = (2 * self.conn[:, :, None] + np.arange(2)).reshape(ncell, 18)
+        self.fe_index = free[edof].ravel()
+        self.g_index = free[(2 * self.path[:, None] + np.arange(2))].ravel()
+        nedge = self.path.size // 2
+        epath = np.stack([self.path[0:-2:2], self.path[1:-1:2], self.path[2::2]], axis=1)
+        pdof = (2 * epath[:, :, None] + np.arange(2)).reshape(nedge, 6)
+        rows = np.r_[np.repeat(free[edof], 18, axis=1).ravel(),
+                     np.repeat(free[pdof], 6, axis=1).ravel()]
+        cols = np.r_[np.tile(free[edof], (1, 18)).ravel(), np.tile(free[pdof], (1, 6)).ravel()]
+        keep = (rows >= 0) & (cols >= 0)
+        key = np.where(keep, rows * n + cols, -1)
+        uniq, inv = np.unique(key[keep], return_inverse=True)
+        self.k_index = np.full(key.size, -1, dtype=np.int64)
+        self.k_index[keep] = inv
+        self.nk = ncell * 324
+        self.vals = np.empty(key.size)
+        self.ke = self.vals[:self.nk].reshape(ncell, 18, 18)
+        self.hess = self.vals[self.nk:].reshape(nedge, 6, 6)
+        self.fe = np.empty((ncell, 18))
+        self.grad = np.empty((self.path.size, 2))
+        self.data = np.empty(uniq.size)
+        r, c = uniq // n, uniq % n
+        indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=n))]
+        self._pattern = (c.astype(np.int32), indptr.astype(np.int32))
+        self._sp = sp
+        self.energy = 0.0
+
+    def evaluate(self, u_full: np.ndarray, want_k: bool) -> float:
+        """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
+        self.energy = cells(u_full, self.conn, self.dhdX, self.h, self.R, self.dA, self.V,
+                            self.mu, self.bulk, want_k, self.fe, self.ke)
+        return self.energy
+
+    def internal_force(self) -> np.ndarray:
+        out = np.empty(self.n)
+        scatter(self.fe.ravel(), self.fe_index, out)
+        return out
+
+    def cavity(self, u_full: np.ndarray, want_h: bool) -> float:
+        """Cavity volume (mm^3); its gradient and (if want_h) Hessian are kept."""
+        return cavity(self.points + u_full, self.path, want_h, self.grad, self.hess)
+
+    def load_vector(self) -> np.ndarray:
+        """dV/du on the free dofs at the state of the last :meth:`cavity` call."""
+        out = np.empty(self.n)
+        scatter(self.grad.ravel(), self.g_index, out)
+        return out
+
+    def stiffness(self, p: float):
+        """CSR matrix d(f_int - p dV/du)/du from the last evaluate(want_k) and cavity(want_h)."""
+        self.hess *= -p
+        scatter(self.vals, self.k_index, self.data)
+        indices, indptr = self._pattern
+        return self._sp.csr_matrix((self.data.copy(), indices, indptr), shape=(self.n, self.n))
+
+
+@njit(cache=True)
+def parity(perm):
+    """+1 for an even permutation, -1 for an odd one."""
+    seen = np.zeros(perm.size, np.bool_)
+    odd = False
+    for i in range(perm.size):
+        if not seen[i]:
+            j = i
+            length = 0
+            while not seen[j]:
+                seen[j] = True
+                j = perm[j]
+                length += 1
+            if length % 2 == 0:
+                odd = not odd
+    return -1 if odd else 1
