@@ -270,6 +270,40 @@ class Compiled:
         self._pattern = (c.astype(np.int32), indptr.astype(np.int32))
         self._sp = sp
         self.energy = 0.0
+        # static condensation of the cells' centre nodes: the reduced system has the other
+        # free dofs ("b"), numbered in order
+        self.cen_free = free[2 * self.conn[:, 8:9] + np.arange(2)]  # (ncell, 2)
+        if (self.cen_free < 0).any():
+            raise ValueError("a cell's centre node is constrained: cannot condense it")
+        is_c = np.zeros(n, bool)
+        is_c[self.cen_free.ravel()] = True
+        self.b_free = np.flatnonzero(~is_c)
+        self.nb = nb = self.b_free.size
+        b_of = np.full(n, -1, dtype=np.int64)
+        b_of[self.b_free] = np.arange(nb)
+        b_of_full = np.where(free >= 0, b_of[np.maximum(free, 0)], -1)
+        self.b_local = np.ascontiguousarray(b_of_full[edof[:, :16]])
+        pdof_b = b_of_full[pdof]
+        rows = np.r_[np.repeat(self.b_local, 16, axis=1).ravel(),
+                     np.repeat(pdof_b, 6, axis=1).ravel()]
+        cols = np.r_[np.tile(self.b_local, (1, 16)).ravel(), np.tile(pdof_b, (1, 6)).ravel()]
+        keep = (rows >= 0) & (cols >= 0)
+        key = np.where(keep, rows * nb + cols, -1)
+        uniq, inv = np.unique(key[keep], return_inverse=True)
+        self.kr_index = np.full(key.size, -1, dtype=np.int64)
+        self.kr_index[keep] = inv
+        self.vals_r = np.empty(key.size)
+        self.ke_r = self.vals_r[:ncell * 256].reshape(ncell, 16, 16)
+        self.hess_r = self.vals_r[ncell * 256:].reshape(nedge, 6, 6)
+        self.fe_r = np.empty((ncell, 16))
+        self.fe_r_index = self.b_local.ravel()
+        self.kcc_inv = np.empty((ncell, 2, 2))
+        self.kcb = np.empty((ncell, 2, 16))
+        self.fc = np.empty((ncell, 2))
+        r, c = uniq // nb, uniq % nb
+        self.diag_r = np.searchsorted(uniq, np.arange(nb) * (nb + 1))
+        indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=nb))]
+        self._pattern_r = (c.astype(np.int32), indptr.astype(np.int32))
 
     def evaluate(self, u_full: np.ndarray, want_k: bool) -> float:
         """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
@@ -316,3 +350,137 @@ def parity(perm):
             if length % 2 == 0:
                 odd = not odd
     return -1 if odd else 1
+
+
+@njit(cache=True)
+def condense(ke, fe, shift_c, force_c, ke_r, fe_r, kcc_inv, kcb, fc):
+    """Static condensation of each cell's centre node (local dofs 16, 17: a bubble that no
+    other cell shares) in place: ke_r = K_bb - K_bc K_cc^-1 K_cb, fe_r = f_b - K_bc K_cc^-1 f_c,
+    with ``shift_c`` added to K_cc's diagonal and ``force_c`` to f_c (inertia in the snaps).
+    Keeps K_cc^-1, K_cb and f_c for the recovery. Returns the sign of prod det K_cc."""
+    ncell = ke.shape[0]
+    sign = 1
+    for e in range(ncell):
+        a = ke[e, 16, 16] + shift_c[e, 0]
+        b = ke[e, 16, 17]
+        c = ke[e, 17, 16]
+        d = ke[e, 17, 17] + shift_c[e, 1]
+        det = a * d - b * c
+        if det < 0:
+            sign = -sign
+        kcc_inv[e, 0, 0] = d / det
+        kcc_inv[e, 0, 1] = -b / det
+        kcc_inv[e, 1, 0] = -c / det
+        kcc_inv[e, 1, 1] = a / det
+        fc[e, 0] = fe[e, 16] + force_c[e, 0]
+        fc[e, 1] = fe[e, 17] + force_c[e, 1]
+        for j in range(16):
+            kcb[e, 0, j] = ke[e, 16, j]
+            kcb[e, 1, j] = ke[e, 17, j]
+        # X = K_cc^-1 K_cb (2 x 16), y = K_cc^-1 f_c
+        y0 = kcc_inv[e, 0, 0] * fc[e, 0] + kcc_inv[e, 0, 1] * fc[e, 1]
+        y1 = kcc_inv[e, 1, 0] * fc[e, 0] + kcc_inv[e, 1, 1] * fc[e, 1]
+        for i in range(16):
+            fe_r[e, i] = fe[e, i] - ke[e, i, 16] * y0 - ke[e, i, 17] * y1
+        for j in range(16):
+            x0 = kcc_inv[e, 0, 0] * kcb[e, 0, j] + kcc_inv[e, 0, 1] * kcb[e, 1, j]
+            x1 = kcc_inv[e, 1, 0] * kcb[e, 0, j] + kcc_inv[e, 1, 1] * kcb[e, 1, j]
+            for i in range(16):
+                ke_r[e, i, j] = ke[e, i, j] - ke[e, i, 16] * x0 - ke[e, i, 17] * x1
+    return sign
+
+
+@njit(cache=True)
+def recover(du_b, b_local, kcc_inv, kcb, fc, with_residual):
+    """Centre-node corrections (ncell, 2) from the reduced ones: du_c = -K_cc^-1 (f_c + K_cb
+    du_b) (f_c left out for a right-hand side without residual)."""
+    ncell = kcb.shape[0]
+    out = np.empty((ncell, 2))
+    for e in range(ncell):
+        r0 = fc[e, 0] if with_residual else 0.0
+        r1 = fc[e, 1] if with_residual else 0.0
+        for j in range(16):
+            k = b_local[e, j]
+            if k >= 0:
+                r0 += kcb[e, 0, j] * du_b[k]
+                r1 += kcb[e, 1, j] * du_b[k]
+        out[e, 0] = -(kcc_inv[e, 0, 0] * r0 + kcc_inv[e, 0, 1] * r1)
+        out[e, 1] = -(kcc_inv[e, 1, 0] * r0 + kcc_inv[e, 1, 1] * r1)
+    return out
+
+
+@njit(cache=True)
+def reduce_row(cu, b_free, cen_free, b_local, kcc_inv, kcb, fc, with_residual):
+    """(c_b', shift): c.du = c_b.du_b + c_c.du_c with du_c = -K_cc^-1 (f_c + K_cb du_b), so
+    c_b' = c_b - K_bc K_cc^-T c_c and the right-hand side gains c_c K_cc^-1 f_c."""
+    out = np.empty(b_free.size)
+    for i in range(b_free.size):
+        out[i] = cu[b_free[i]]
+    shift = 0.0
+    for e in range(cen_free.shape[0]):
+        c0 = cu[cen_free[e, 0]]
+        c1 = cu[cen_free[e, 1]]
+        if c0 == 0.0 and c1 == 0.0:
+            continue
+        # y = K_cc^-T c_c
+        y0 = kcc_inv[e, 0, 0] * c0 + kcc_inv[e, 1, 0] * c1
+        y1 = kcc_inv[e, 0, 1] * c0 + kcc_inv[e, 1, 1] * c1
+        if with_residual:
+            shift += y0 * fc[e, 0] + y1 * fc[e, 1]
+        for j in range(16):
+            k = b_local[e, j]
+            if k >= 0:
+                out[k] -= kcb[e, 0, j] * y0 + kcb[e, 1, j] * y1
+    return out, shift
+
+
+class Condensed:
+    """The linearisation of R(u, p) (+ an extra force and diagonal stiffness: the inertia of a
+    snap) at one state, with the cells' centre nodes condensed out. :meth:`full` expands a
+    correction of the reduced dofs to all free dofs."""
+
+    def __init__(self, c: Compiled, u_full, p, shift=None, force=None):
+        ncell = c.conn.shape[0]
+        c.evaluate(u_full, True)
+        c.cavity(u_full, True)
+        g = c.load_vector()
+        self.R = c.internal_force() - p * g
+        if force is not None:
+            self.R += force
+        zeros = np.zeros((ncell, 2))
+        shift_c = zeros if shift is None else shift[c.cen_free]
+        force_c = zeros if force is None else force[c.cen_free]
+        self.sign_c = condense(c.ke, c.fe, shift_c, force_c, c.ke_r, c.fe_r, c.kcc_inv, c.kcb,
+                               c.fc)
+        c.hess_r[:] = c.hess
+        c.hess_r *= -p
+        data = np.empty(len(c._pattern_r[0]))
+        scatter(c.vals_r, c.kr_index, data)
+        b = c.b_free
+        if shift is not None:
+            data[c.diag_r] += shift[b]
+        indices, indptr = c._pattern_r
+        self.K = c._sp.csr_matrix((data, indices, indptr), shape=(c.nb, c.nb))
+        r = np.empty(c.nb)
+        scatter(c.fe_r.ravel(), c.fe_r_index, r)
+        self.r = r - p * g[b] + (0.0 if force is None else force[b])
+        self.g = g[b]
+        self.g_full = g
+        self.c = c
+        self.kcc_inv, self.kcb, self.fc = c.kcc_inv.copy(), c.kcb.copy(), c.fc.copy()
+
+    def row(self, cu, r, with_residual=True):
+        """A constraint row c.du = r of the full system on the reduced dofs: the centre part
+        is carried over through du_c = -K_cc^-1 (f_c + K_cb du_b)."""
+        c = self.c
+        out, shift = reduce_row(cu, c.b_free, c.cen_free, c.b_local, self.kcc_inv, self.kcb,
+                                self.fc, with_residual)
+        return out, r + shift
+
+    def full(self, du_b, with_residual=True):
+        c = self.c
+        du = np.empty(c.n)
+        du[c.b_free] = du_b
+        du[c.cen_free.ravel()] = recover(du_b, c.b_local, self.kcc_inv, self.kcb, self.fc,
+                                         with_residual).ravel()
+        return du

@@ -45,3 +45,64 @@ def plot_s24(cells: list[dict], path: str | Path) -> None:
                     ax.plot(n, h, marker="D", color="white", markersize=4)
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), markers=(),
+               ro_mm: float | None = None, g_kpa: float | None = None) -> None:
+    """The selection chart in the style of Fig. 3B / S17-S20: contours of each quantity over
+    (theta_s, t_s/r_o), the region's boundary, the bistable part hatched (p_min < 0), the
+    study's points, and an inset of the achievable (p_max, p_min) range. ``markers``:
+    (label, theta_deg, ts_over_ro) to place, as in Fig. S25. PNG or SVG by the suffix."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .chart import QUANTITIES
+
+    quantities = [q for q in quantities if q in chart._interp]
+    n = len(quantities)
+    fig, axes = plt.subplots(1, n, figsize=(5.6 * n, 4.8), constrained_layout=True,
+                             squeeze=False)
+    lo, span = chart.lo, chart.span
+    for ax, name in zip(axes[0], quantities):
+        T, S, Z = chart.field(name)
+        finite = Z[np.isfinite(Z)]
+        levels = np.linspace(finite.min(), finite.max(), 12) if finite.size else 10
+        cf = ax.contourf(T, S, Z, levels=levels, cmap="viridis")
+        cs = ax.contour(T, S, Z, levels=levels[::2], colors="k", linewidths=0.6)
+        ax.clabel(cs, fmt="%.3g", fontsize=7)
+        fig.colorbar(cf, ax=ax, label=QUANTITIES[name][1])
+        pmin = chart.field("p_min")[2] if "p_min" in chart._interp else None
+        if pmin is not None and np.nanmin(pmin) < 0:
+            ax.contourf(T, S, np.where(pmin < 0, 1.0, np.nan), levels=[0.5, 1.5],
+                        hatches=["//"], colors="none")
+            ax.contour(T, S, pmin, levels=[0.0], colors="w", linewidths=1.2, linestyles="--")
+        for b in chart.boundary:
+            ax.plot(lo[0] + b[:, 0] * span[0], lo[1] + b[:, 1] * span[1], "r-", lw=1.5)
+        pts = np.array([[p["theta_deg"], p["ts_over_ro"]] for p in chart.points])
+        ax.plot(pts[:, 0], pts[:, 1], ".", ms=2, color="0.3")
+        for label, t, s in markers:
+            ax.plot(t, s, "o", mfc="w", mec="r", ms=7)
+            ax.annotate(label, (t, s), xytext=(4, 4), textcoords="offset points", fontsize=8,
+                        color="r")
+        ax.set_xlabel(r"$\theta_s$ (deg)")
+        ax.set_ylabel(r"$t_s/r_o$")
+        ax.set_xlim(lo[0], lo[0] + span[0])
+        ax.set_ylim(lo[1], lo[1] + span[1])
+        ax.set_title(QUANTITIES[name][1])
+    # inset: every (p_max, p_min) the region reaches, as in Fig. 4D
+    if "p_max" in chart._interp and "p_min" in chart._interp:
+        ax = axes[0][-1].inset_axes([0.62, 0.62, 0.36, 0.36])
+        a = chart.field("p_max", 81)[2].ravel()
+        b = chart.field("p_min", 81)[2].ravel()
+        ok = np.isfinite(a) & np.isfinite(b)
+        scale, unit = (g_kpa, "kPa") if g_kpa else (1.0, "/G")
+        ax.plot(a[ok] * scale, b[ok] * scale, ".", ms=1, color="C1")
+        ax.set_xlabel(f"p_max {unit}", fontsize=6)
+        ax.set_ylabel(f"p_min {unit}", fontsize=6)
+        ax.tick_params(labelsize=5)
+        ax.set_title("achievable", fontsize=6)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

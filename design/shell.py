@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ._axisym import Compiled, parity
+from ._axisym import Compiled, Condensed, parity
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
 MODEL_VERSION = "shell-2"  # bump when a change alters results (the study cache keys on it)
@@ -172,7 +172,6 @@ class ShellModel:
 
     def tangent(self, x: np.ndarray, p: float):
         """(dR/du, dR/dp, dV/du) at displacement x and pressure p."""
-        self.njac += 1
         if self.backend == "felupe":
             self._set(x)
             self.pressure.update(p)
@@ -185,6 +184,15 @@ class ShellModel:
         self._c.cavity(u, True)
         g = self._c.load_vector()
         return self._c.stiffness(p), -g, g
+
+    def linearise(self, x: np.ndarray, p: float, shift=None, force=None):
+        """The Newton system at (x, p) with ``force`` added to the residual and ``shift`` to
+        the stiffness's diagonal (free dofs): condensed (cell centre nodes eliminated) for the
+        compiled backend, whole for felupe's."""
+        self.njac += 1
+        if self.backend == "compiled":
+            return Condensed(self._c, self._put(x), p, shift, force)
+        return _Whole(self, x, p, shift, force)
 
     def load_vector(self, x: np.ndarray | None = None) -> np.ndarray:
         """dV/du (the virtual work of a unit follower pressure), free dofs."""
@@ -211,6 +219,38 @@ class ShellModel:
     def apex_y(self) -> float:
         """Axial displacement of the cap's top on the axis (mm)."""
         return float(self.u.values[self.apex, 0])
+
+
+class _Whole:
+    """The Newton system without condensation (felupe backend): same interface as
+    :class:`Condensed`."""
+
+    sign_c = 1
+
+    def __init__(self, model, x, p, shift, force):
+        self.R = model.residual(x, p) + (0.0 if force is None else force)
+        K, _, self.g = model.tangent(x, p)
+        self.K = K if shift is None else K + sp.diags(shift)
+        self.r = self.R
+        self.b = slice(None)
+
+    def full(self, du, with_residual=True):
+        return du
+
+    def row(self, c, r, with_residual=True):
+        return c, r
+
+
+def _newton_step(L, c, r1: float, r2: float, residual: bool = True):
+    """Solve [[K, -g, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = [-R, r1, r2] on the
+    linearisation L (R = 0 with ``residual=False``); c has the layout [free dofs, p, V].
+    Returns (du on the free dofs, dp, dv, stability): the full system's Newton step and a
+    function giving the sign of its determinant (computed when asked: it costs a copy of U)."""
+    cu, r2 = L.row(c[:-2], r2, residual)
+    B = _Bordered(L.K, -L.g, L.g, np.r_[cu, c[-2:]])
+    nb = L.K.shape[0]
+    sol = B.solve(np.r_[-L.r if residual else np.zeros(nb), r1, r2])
+    return L.full(sol[:nb], residual), sol[nb], sol[nb + 1], lambda: B.sign() * L.sign_c
 
 
 def _factor(K):
@@ -242,14 +282,11 @@ class _Bordered:
         n = self.n = K.shape[0]
         self.fp, self.g, self.c = fp, g, c
         self.lu = self.full = None
-        self.sign = 0  # of det [[K, fp], [g, 0]]: +1 where the volume-controlled state is stable
         try:
             self.lu = _factor(K)
             self.a = self.lu.solve(fp)
             ga, ca = g @ self.a, c[:n] @ self.a
-            lu = self.lu
-            self.sign = int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r)
-                            * parity(lu.perm_c) * np.sign(-ga))
+            self._ga = ga
             self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
             if not (np.all(np.isfinite(self.a)) and np.linalg.cond(self.M) < 1e12):
                 self.lu = None
@@ -261,6 +298,14 @@ class _Bordered:
                          [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
                           sp.csr_matrix([[c[n + 1]]])]], format="csc")
             self.full = spla.splu(A)
+
+    def sign(self) -> int:
+        """Sign of det [[K, fp], [g, 0]]: +1 where the volume-controlled state is stable."""
+        if self.lu is None:
+            return 0
+        lu = self.lu
+        return int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r) * parity(lu.perm_c)
+                   * np.sign(-self._ga))
 
     def solve(self, rhs):
         if self.full is not None:
@@ -308,14 +353,10 @@ class _Tracer:
 
     def tangent(self, s: _State, direction: float) -> np.ndarray:
         """Unit tangent at s (weighted norm) whose volume component has the sign given."""
-        m, n = self.m, self.n
-        m.residual(s.x, s.p)
-        K, fp, g = m.tangent(s.x, s.p)
-        c = np.zeros(n + 2)
-        c[n + 1] = 1.0
-        B = _Bordered(K, fp, g, c)
-        self.sign = B.sign
-        t = B.solve(np.r_[np.zeros(n), 0.0, direction])
+        du, dp, dv, stability = _newton_step(self.m.linearise(s.x, s.p), self.fixed, 0.0,
+                                             direction, residual=False)
+        self.sign = stability()
+        t = np.r_[du, dp, dv]
         return t / np.linalg.norm(t * self.w)
 
     def segment(self, s: _State, tan: np.ndarray, stop, max_steps: int, record):
@@ -323,7 +364,8 @@ class _Tracer:
         is true or the volume turns. Returns the state, its tangent and whether it ended at a
         turning point (the state returned is then the first past it). Where the stability at
         fixed volume changes while the volume goes on (a bifurcation, which this path passes
-        straight through) the state is noted in :attr:`bifurcations`."""
+        through on whichever branch the corrector finds) the state is noted in
+        :attr:`bifurcations`."""
         m, n, w = self.m, self.n, self.w
         last = sign = self.sign
         ds = 0.5 * self.ds_max
@@ -348,18 +390,16 @@ class _Tracer:
                     # a full Newton step: measured faster here than chord steps on one
                     # factorisation, because quadratic convergence lets the steps grow
                     nfact += 1
-                    K, fp, g = m.tangent(xi, pi)
                     try:
-                        B = _Bordered(K, fp, g, cw)
-                        d = B.solve(-np.r_[R, c1, c2])
+                        du, dp, dv, stability = _newton_step(m.linearise(xi, pi), cw, -c1,
+                                                             -c2)
                     except (RuntimeError, np.linalg.LinAlgError):
                         break
-                    sign = B.sign  # at the last iterate: within tolerance of the solution
-                    if not np.all(np.isfinite(d)):
+                    if not (np.all(np.isfinite(du)) and math.isfinite(dp)):
                         break
-                    xi += d[:n]
-                    pi += d[n]
-                    vi += d[n + 1]
+                    xi += du
+                    pi += dp
+                    vi += dv
                 self.newton += its
                 if ok:
                     break
@@ -370,6 +410,8 @@ class _Tracer:
                         f"p/G = {s.p / self.G:.4f}: the step size fell below 1e-7")
             new = np.r_[xi, pi, vi] - xs
             new /= np.linalg.norm(new * w)
+            if nfact:  # the last iterate's factorisation: within tolerance of the solution
+                sign = stability()
             turned = np.sign(new[n + 1]) != np.sign(tan[n + 1])
             s = _State(xi, pi, vi)
             if turned:
@@ -394,10 +436,9 @@ class _Tracer:
         grows after a success."""
         m, n = self.m, self.n
         beta, gamma = 0.3025, 0.6  # Newmark with numerical damping of high frequencies
-        K, fp, g = m.tangent(s.x, s.p)
-        mass = 1e-3 * np.abs(K.diagonal())  # light: quasi-static until the fold lets go
+        # light: quasi-static until the fold lets go
+        mass = 1e-3 * np.abs(m.tangent(s.x, s.p)[0].diagonal())
         damping = 0.1
-        M = sp.diags(mass)
         u, p = s.x.copy(), s.p
         vel = np.zeros(n)
         acc = np.zeros(n)
@@ -412,20 +453,20 @@ class _Tracer:
                 R = m.residual(un, pn)
                 if not np.all(np.isfinite(R)):
                     break
-                Fd = mass * (a_new + damping * v_new) + R
+                inertia = mass * (a_new + damping * v_new)
                 c1 = m.volume() - vt
-                if self._err(Fd, c1) < 100 * self.tol:  # the motion needs no more; rest does
+                if self._err(inertia + R, c1) < 100 * self.tol:  # the motion needs no more
                     ok = True
                     break
-                K, fp, g = m.tangent(un, pn)
                 self.newton += 1
-                J = K + M * (1 / (beta * dt * dt) + damping * gamma / (beta * dt))
+                shift = mass * (1 / (beta * dt * dt) + damping * gamma / (beta * dt))
                 try:
-                    d = _Bordered(J, fp, g, self.fixed).solve(-np.r_[Fd, c1, 0.0])
+                    du, dp, _, _ = _newton_step(m.linearise(un, pn, shift, inertia),
+                                                self.fixed, -c1, 0.0)
                 except (RuntimeError, np.linalg.LinAlgError):
                     break
-                un += d[:n]
-                pn += d[n]
+                un += du
+                pn += dp
             if not ok:
                 dt *= 0.5
                 if dt < 1e-6:
@@ -448,24 +489,21 @@ class _Tracer:
         one (the sign of the last factorisation), else None."""
         m, n = self.m, self.n
         u = u.copy()
-        sign = 0
+        stability = None
         for _it in range(self.max_iter):
             R = m.residual(u, p)
             if not np.all(np.isfinite(R)):
                 return None
             c1 = m.volume() - vt
             if self._err(R, c1) < self.tol:
-                return _State(u, p, vt) if sign > 0 else None
-            K, fp, g = m.tangent(u, p)
+                return _State(u, p, vt) if stability is not None and stability() > 0 else None
             self.newton += 1
             try:
-                B = _Bordered(K, fp, g, self.fixed)
-                d = B.solve(-np.r_[R, c1, 0.0])
+                du, dp, _, stability = _newton_step(m.linearise(u, p), self.fixed, -c1, 0.0)
             except (RuntimeError, np.linalg.LinAlgError):
                 return None
-            sign = B.sign
-            u += d[:n]
-            p += d[n]
+            u += du
+            p += dp
         return None
 
 
@@ -533,6 +571,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
 
     # inflation ends at a second turning point: the everted branch has been reached, and the
     # folds beyond it cost snaps that no threshold needs
+    # inflation ends at a second turning point: the everted branch has been reached, and the
+    # folds beyond it cost snaps that no threshold needs
     s = stroke(_State(x, 0.0, v0), +1.0, stop_inflation, "infl", last_snap=True)
     closure = float("nan")
     if until == "cycle" and not snaps["infl"]:
@@ -552,8 +592,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
     for v, p, sign in T.bifurcations:
         notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
-                     f"at V/r_o^3 = {(v - v0) / ro3:.4f}, p/G = {p / G:.5f} (a bifurcation "
-                     "this axisymmetric path passes through)")
+                     f"at V/r_o^3 = {(v - v0) / ro3:.4f}, p/G = {p / G:.5f} (a bifurcation)")
     v_snap_up = snaps["infl"][0] if snaps["infl"] and until == "cycle" else None
     v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
@@ -642,8 +681,11 @@ def thresholds(c: Curve) -> dict:
         i, vx, px = up
         out["p_max_over_g"], out["v_pmax_over_ro3"] = px / G, vx / ro3
         out["dpdf_pmax_ro2"] = slope(fi, i) * ro ** 2
+        # the branch that regains p_max: past the isochoric snap, or the same one further on
+        after = i + 1
         if c.v_snap_infl is not None:
-            after = int(np.searchsorted(fi["v"][i:] > c.v_snap_infl + 1e-9 * ro3, True)) + i
+            after = int(np.argmax(fi["v"] > c.v_snap_infl + 1e-9 * ro3))
+        if after > i:
             hit = _crossing(fi["v"], fi["p"], px, after)
             if hit is not None:
                 j, f = hit
@@ -653,7 +695,7 @@ def thresholds(c: Curve) -> dict:
                 out["stroke_pmax_over_ro"] = (interp(fi["y"], j, f) - yx) / ro
                 out["du_pmax_over_g_ro3"] = (px * dv - (interp(fi["u"], j, f) - ux)) / (G * ro3)
     down = _extremum(fd["v"], fd["p"], -1, floor) if fd["p"].size > 2 else None
-    if down is not None and c.v_snap_infl is not None:
+    if down is not None:
         i, vx, px = down
         out["p_min_over_g"], out["v_pmin_over_ro3"] = px / G, vx / ro3
         out["dpdf_pmin_ro2"] = slope(fd, i) * ro ** 2

@@ -58,6 +58,31 @@ def grid_points(theta=DEFAULT_GRID["theta_deg"], ts=DEFAULT_GRID["ts_over_ro"],
     return [Point(float(t), float(r), mesh) for t in axis(theta) for r in axis(ts)]
 
 
+def curve_record(curve) -> dict:
+    """What :func:`thresholds` needs of a curve, as JSON (the cache keeps it, so that the
+    thresholds can be recomputed without simulating again)."""
+    return {"infl": {k: np.round(curve.infl[k], 10).tolist() for k in "pvyu"},
+            "defl": {k: np.round(curve.defl[k], 10).tolist() for k in "pvyu"},
+            "v_snap_infl": curve.v_snap_infl, "v_snap_defl": curve.v_snap_defl,
+            "dy_snap": curve.dy_snap, "v0": curve.v0}
+
+
+def rethreshold(result: dict) -> dict:
+    """A cached result with its thresholds recomputed from its stored curve."""
+    from .geometry import Geometry
+    from .shell import Curve, Material, thresholds
+
+    c = result.get("curve")
+    if result.get("status") != "ok" or not c or "u" not in c["infl"]:
+        return result
+    curve = Curve(Geometry(result["theta_deg"], result["ts_over_ro"] * 10.0), Material(),
+                  {k: np.asarray(v) for k, v in c["infl"].items()},
+                  {k: np.asarray(v) for k, v in c["defl"].items()}, c["v0"], c["v_snap_infl"],
+                  c["v_snap_defl"], result.get("closure_error", float("nan")), 0.0, 0, 0,
+                  dy_snap=c["dy_snap"])
+    return {**result, **thresholds(curve)}
+
+
 def run_point(point: Point) -> dict:
     """Simulate one grid point (in a worker); the result or the stated reason of failure."""
     import warnings
@@ -75,8 +100,7 @@ def run_point(point: Point) -> dict:
         out.update(thresholds(curve))
         out["closure_error"] = curve.closure_error
         out["notes"] = curve.notes
-        out["curve"] = {k: {s: np.round(getattr(curve, s)[k], 8).tolist() for s in ("infl", "defl")}
-                        for k in ("p", "v", "y")}
+        out["curve"] = curve_record(curve)
         out["status"] = "ok"
     except Exception as e:  # bad geometry, solver failure, or a bug: keep the point, say why
         out.update(status="failed", reason=f"{type(e).__name__}: {e}")
@@ -95,7 +119,8 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
         f = cache / f"{p.key()}.json"
         if f.exists():
             try:
-                results[p.key()] = json.loads(f.read_text())
+                # thresholds from the current code: their definitions may have changed since
+                results[p.key()] = rethreshold(json.loads(f.read_text()))
                 continue
             except json.JSONDecodeError:
                 pass  # a file cut short by a crash: compute it again

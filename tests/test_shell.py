@@ -61,6 +61,46 @@ def test_pressure_load_is_the_volume_derivative_and_the_tangent_is_exact():
     assert np.linalg.norm(model.residual(x, 0.0201) - R0 - 1e-4 * fp) < 1e-9 * np.linalg.norm(fp)
 
 
+def test_compiled_kernel_evaluates_felupes_equations():
+    # the compiled residual and tangent are felupe's SolidBodyNearlyIncompressible plus the
+    # follower pressure, to rounding, at a deformed state
+    g = Geometry(46, 1.44)
+    fast, ref = ShellModel(g, n_thick=2), ShellModel(g, n_thick=2, backend="felupe")
+    x = np.random.default_rng(1).normal(0, 0.02, fast.n)
+    for p in (0.0, 0.05):
+        r, r0 = fast.residual(x, p), ref.residual(x, p)
+        assert np.abs(r - r0).max() < 1e-12 * np.abs(r0).max()
+        K, K0 = fast.tangent(x, p)[0], ref.tangent(x, p)[0]
+        assert abs(K - K0).max() < 1e-12 * abs(K0).max()
+
+
+def test_condensed_newton_step_is_the_full_one():
+    # eliminating the cells' centre nodes changes the cost of a step, not the step
+    from snapbench.design.shell import _newton_step
+
+    g = Geometry(46, 1.44)
+    fast, ref = ShellModel(g, n_thick=2), ShellModel(g, n_thick=2, backend="felupe")
+    rng = np.random.default_rng(2)
+    x = rng.normal(0, 0.02, fast.n)
+    c = np.r_[rng.normal(0, 1, fast.n), 0.3, 0.7]  # an arclength-like row on every dof
+    shift = np.abs(rng.normal(0, 1, fast.n))
+    force = rng.normal(0, 1e-3, fast.n)
+    for kw in ({}, {"shift": shift, "force": force}):
+        a = _newton_step(fast.linearise(x, 0.03, **kw), c, 1e-3, -2e-3)
+        b = _newton_step(ref.linearise(x, 0.03, **kw), c, 1e-3, -2e-3)
+        assert np.abs(a[0] - b[0]).max() < 1e-9 * np.abs(b[0]).max()
+        assert a[1] == pytest.approx(b[1], rel=1e-9) and a[2] == pytest.approx(b[2], rel=1e-9)
+        assert a[3]() == b[3]()
+
+
+def test_unloaded_state_is_stable():
+    from snapbench.design.shell import _newton_step
+
+    m = ShellModel(Geometry(46, 1.44), n_thick=2)
+    fixed = np.r_[np.zeros(m.n), 0.0, 1.0]
+    assert _newton_step(m.linearise(np.zeros(m.n), 0.0), fixed, 0.0, 1.0, residual=False)[3]() == 1
+
+
 def _pmax(ro=10.0, g=1.0):
     model = ShellModel(Geometry(46, 0.144 * ro, ro_mm=ro, ri_mm=0.2 * ro), Material(g_kpa=g),
                        n_thick=1)
