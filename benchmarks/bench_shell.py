@@ -1,8 +1,11 @@
 """Shell model: run time against error (the analogue of Fig. S11B) and the cost of one cycle.
 
-Mesh study at (46 deg, t_s/r_o 0.144): p_max/G to p_max (inflation only) at 2, 4, 6 and 8
-elements across the shell, each at two step sizes; the change from the next coarser mesh is the
-error estimate. Then one whole cycle (both strokes, both snaps) at the default mesh.
+Mesh study at (46 deg, t_s/r_o 0.144), elements 3x as long as thick: p_max/G (inflation to
+p_max) at 2, 4, 6 and 8 elements across the shell, each at two step sizes; the change from the
+next coarser mesh is the error estimate, and the default mesh is the coarsest whose next
+refinement changes p_max by less than 1 %. Then one whole cycle (both strokes, every snap) at
+the default mesh, with the compiled kernel and with felupe evaluating the same equations, in
+the same run: the ratio is the kernel's speed-up.
 
     ./dev bench bench_shell
 """
@@ -12,7 +15,7 @@ from __future__ import annotations
 import time
 import warnings
 
-from snapbench.design.geometry import Geometry
+from snapbench.design.geometry import DEFAULT_MESH, Geometry
 from snapbench.design.shell import ShellModel, simulate, thresholds
 
 warnings.filterwarnings("ignore", module="felupe")
@@ -31,20 +34,22 @@ def main() -> None:
             m = ShellModel(g, n_thick=nt)
             pm = thresholds(simulate(m, ds_volume=ds, until="pmax"))["p_max_over_g"]
             row += [pm, time.perf_counter() - t0]
-            if nt == 8:
-                break
         change = "—" if prev is None else f"{(row[0] - prev) / prev * 100:+.2f} %"
-        fine = f"{row[2]:.5f} | {row[3]:.1f}" if len(row) > 2 else "— | —"
-        print(f"| {nt} | {m.n} | {row[0]:.5f} | {change} | {row[1]:.1f} | {fine} |")
+        print(f"| {nt} | {m.n} | {row[0]:.5f} | {change} | {row[1]:.1f} | {row[2]:.5f} | "
+              f"{row[3]:.1f} |")
         prev = row[0]
-    for nt in (4, 6):
+    times = {}
+    for backend in ("compiled", "felupe"):
         t0 = time.perf_counter()
-        c = simulate(ShellModel(g, n_thick=nt))
+        c = simulate(ShellModel(g, n_thick=DEFAULT_MESH, backend=backend))
+        times[backend] = time.perf_counter() - t0
         r = thresholds(c)
         pmin = "none" if r["p_min_over_g"] is None else f"{r['p_min_over_g']:.4f}"
-        print(f"\nwhole cycle, {nt} across: {time.perf_counter() - t0:.1f} s, {c.steps} steps, "
-              f"{c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, p_min/G {pmin}, "
-              f"closure error {c.closure_error:.1e}")
+        print(f"\nwhole cycle, {DEFAULT_MESH} across, {backend}: {times[backend]:.1f} s, "
+              f"{c.steps} steps, {c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, "
+              f"p_min/G {pmin}, closure error {c.closure_error:.1e}")
+    print(f"\ncompiled kernel (condensed) against felupe, same path: "
+          f"{times['felupe'] / times['compiled']:.1f}x faster")
 
 
 if __name__ == "__main__":

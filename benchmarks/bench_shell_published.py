@@ -1,7 +1,7 @@
 """The shell model against every number the paper publishes for it (S4, Fig. 3B, S6.1).
 
-Whole cycles at the four published geometries, 4 elements across (the `design simulate`
-default), on a pool of 2 processes; prints our value, the published one and whether it is
+Whole cycles at the four published geometries at the default mesh (that of `design simulate`),
+on a pool of 2 processes; prints our value, the published one and whether it is
 within the issue's tolerance (p_max/G 10 %, p_min/G 0.005).
 
     ./dev bench bench_shell_published
@@ -28,7 +28,7 @@ def one(point):
 
     th, ts, _, _ = point
     t0 = time.perf_counter()
-    c = simulate(ShellModel(Geometry(th, ts * 10), n_thick=4))
+    c = simulate(ShellModel(Geometry(th, ts * 10)))
     return thresholds(c), c.closure_error, time.perf_counter() - t0
 
 

@@ -27,15 +27,13 @@ DATA = Path(__file__).parent / "data"
 QUANTITIES = {
     "p_max": ("p_max_over_g", r"$p_{max}/G$", False),
     "p_min": ("p_min_over_g", r"$p_{min}/G$", False),
-    "dv": ("dv_pmax_over_ro3", r"$\Delta V_{max}/r_o^3$", False),
-    "dy": ("dy_snap_over_ro", r"$\Delta y/r_o$", True),
-    "du": ("du_pmax_over_g_ro3", r"$\Delta U_{max}/(G r_o^3)$", False),
-    "du_min": ("du_pmin_over_g_ro3", r"$\Delta U_{min}/(G r_o^3)$", False),
+    "dv": ("v_max_over_ro3", r"$\Delta V_{max}/r_o^3$ (isochoric, inflation)", True),
+    "dv_min": ("v_min_over_ro3", r"$\Delta V_{min}/r_o^3$ (isochoric, deflation)", True),
+    "dy": ("dy_states_over_ro", r"$(y|_{p_{min}} - y|_{p_{max}})/r_o$", False),
+    "du": ("du_pmin_over_g_ro3", r"$\Delta U_{min}/(G r_o^3)$", False),
     "p_ratio": (None, r"$p_{min}/p_{max}$", False),
-    "dv_ratio": (None, r"$\Delta V_{min}/\Delta V_{max}$", False),
+    "dv_ratio": (None, r"$\Delta V_{min}/\Delta V_{max}$", True),
     "dpdf": ("dpdf_pmax_ro2", r"$r_o^2\,dp_{max}/dF_y$", False),
-    "v_max": ("v_max_over_ro3", r"$V_{\blacktriangleright}/r_o^3$", True),
-    "v_min": ("v_min_over_ro3", r"$V_{\blacktriangleleft}/r_o^3$", True),
 }
 
 
@@ -59,7 +57,7 @@ def _value(point: dict, name: str):
         a, b = point.get("p_min_over_g"), point.get("p_max_over_g")
         return None if a is None or not b else a / b
     if name == "dv_ratio":
-        a, b = point.get("dv_pmin_over_ro3"), point.get("dv_pmax_over_ro3")
+        a, b = point.get("v_min_over_ro3"), point.get("v_max_over_ro3")
         return None if a is None or not b else a / b
     raise KeyError(name)
 
@@ -96,16 +94,28 @@ class Chart:
         # (no snap found) are given the negative of the smallest hysteresis seen, so the
         # zero contour falls between them and their neighbours (the extrapolation)
         d = np.full((ts.size, th.size), np.nan)
+        simulated = np.zeros(d.shape, bool)
         for p in ok:
             i = np.searchsorted(ts, p["ts_over_ro"])
             j = np.searchsorted(th, p["theta_deg"])
+            simulated[i, j] = True
             a, b = p.get("p_max_over_g"), p.get("p_min_over_g")
             if a is not None and b is not None:
                 d[i, j] = a - b
         pos = d[np.isfinite(d) & (d > 0)]
         if pos.size == 0:
             raise ChartError("no point of the study has hysteresis (p_max > p_min)")
-        self.hyst = np.where(np.isfinite(d), d, -pos.min())
+        d[simulated & ~np.isfinite(d)] = -pos.min()
+        # grid points that failed (or are missing) take their nearest simulated neighbour's
+        # value: they say nothing about the boundary
+        if (~simulated).any():
+            from scipy.interpolate import NearestNDInterpolator
+
+            ii, jj = np.nonzero(simulated)
+            near = NearestNDInterpolator(np.column_stack([ii, jj]), d[simulated])
+            mi, mj = np.nonzero(~simulated)
+            d[mi, mj] = near(np.column_stack([mi, mj]))
+        self.hyst = d
         gx, gy = (th - self.lo[0]) / self.span[0], (ts - self.lo[1]) / self.span[1]
         lines = contour_generator(gx, gy, self.hyst).lines(0.0)
         self.boundary = [np.asarray(ln) for ln in lines]
@@ -235,6 +245,31 @@ class Chart:
         if not designs:
             raise ChartError(self.unreachable(p_max_over_g, p_min_over_g))
         return designs
+
+    def invert_four(self, p_max_kpa: float, p_min_kpa: float, dv_max_ul: float,
+                    dv_min_ul: float) -> list[dict]:
+        """S6.3: geometry, G and r_o for target isobaric thresholds (kPa) and isochoric
+        volumes (µL): the p_min/p_max contour crossed with the dV_min/dV_max one; G and r_o
+        then follow from p_max/G and dV_max/r_o^3 at each crossing."""
+        for name, x in (("p_max", p_max_kpa), ("dV_max", dv_max_ul)):
+            if not x > 0:
+                raise ChartError(f"{name} must be positive, not {x}")
+        out = []
+        pr, vr = p_min_kpa / p_max_kpa, dv_min_ul / dv_max_ul
+        for t, r in self.intersections("p_ratio", pr, "dv_ratio", vr):
+            g = p_max_kpa / float(self.value("p_max", t, r))
+            ro = (dv_max_ul / float(self.value("dv", t, r))) ** (1 / 3)
+            d = self.design(t, r, ro)
+            out.append({"theta_deg": t, "ts_over_ro": r, "ts_mm": r * ro, "g_kpa": g,
+                        "ro_mm": ro, "values": d.values, "sensitivity": d.sensitivity})
+        if not out:
+            rg = self.ranges()
+            raise ChartError(
+                f"no geometry has p_min/p_max = {pr:.3g} with dV_min/dV_max = {vr:.3g}; the "
+                f"chart reaches p_min/p_max {rg['p_ratio'][0]:.3g} to {rg['p_ratio'][1]:.3g} "
+                f"and dV_min/dV_max {rg['dv_ratio'][0]:.3g} to {rg['dv_ratio'][1]:.3g} (not "
+                "every pair of them together)")
+        return out
 
     def unreachable(self, p_max_over_g: float, p_min_over_g: float) -> str:
         r = self.ranges()

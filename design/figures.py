@@ -63,10 +63,14 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
 
     quantities = [q for q in quantities if q in chart._interp]
     n = len(quantities)
-    fig, axes = plt.subplots(1, n, figsize=(5.6 * n, 4.8), constrained_layout=True,
-                             squeeze=False)
+    ncol = min(n, 3)
+    nrow = -(-n // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 4.8 * nrow),
+                             constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
     lo, span = chart.lo, chart.span
-    for ax, name in zip(axes[0], quantities):
+    for ax, name in zip(axes.ravel(), quantities):
         T, S, Z = chart.field(name)
         finite = Z[np.isfinite(Z)]
         levels = np.linspace(finite.min(), finite.max(), 12) if finite.size else 10
@@ -94,7 +98,7 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
         ax.set_title(QUANTITIES[name][1])
     # inset: every (p_max, p_min) the region reaches, as in Fig. 4D
     if "p_max" in chart._interp and "p_min" in chart._interp:
-        ax = axes[0][-1].inset_axes([0.62, 0.62, 0.36, 0.36])
+        ax = axes.ravel()[0].inset_axes([0.62, 0.62, 0.36, 0.36])
         a = chart.field("p_max", 81)[2].ravel()
         b = chart.field("p_min", 81)[2].ravel()
         ok = np.isfinite(a) & np.isfinite(b)

@@ -139,12 +139,19 @@ class ShellModel:
         r, z = rz[:, 0], rz[:, 1]
         wall = np.flatnonzero((np.abs(r - L["ro"]) < tol) & (z <= L["zw"] + tol))
         zline = L["zw"] - (L["ro"] - r) * L["tn"]
-        cone = np.flatnonzero((np.abs(z - zline) < tol) & (r >= L["rl"] - tol))
+        # (bounded at r_o too: the line's extension crosses nodes of the wall's top)
+        cone = np.flatnonzero((np.abs(z - zline) < tol) & (r >= L["rl"] - tol)
+                              & (r <= L["ro"] + tol))
         cap = np.flatnonzero((np.abs(z - L["zcb"]) < tol) & (r <= L["rl"] + tol))
         wall = wall[np.argsort(z[wall])]
         cone = cone[np.argsort(-r[cone])]
         cap = cap[np.argsort(-r[cap])]
-        return np.concatenate([wall, cone[1:], cap[1:]])
+        path = np.concatenate([wall, cone[1:], cap[1:]])
+        step = np.hypot(*np.diff(rz[path], axis=0).T)
+        if path.size % 2 == 0 or step.max() > 20 * np.median(step) or step.min() <= 0:
+            raise SolverError(f"the cavity boundary of the mesh is not one chain of quadratic "
+                              f"edges ({path.size} nodes): a meshing bug")
+        return path
 
     # --- state ---------------------------------------------------------------------------
     def _set(self, x: np.ndarray) -> None:
@@ -657,14 +664,16 @@ def thresholds(c: Curve) -> dict:
     the same pressure: the everted branch after the isochoric snap for p_max, the inflation
     branch for p_min. Isochoric: the turning points in volume where the simulated snaps
     started. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
-    r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``.
+    r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
+    stroke, the apex travel from the state at p_max to the state at p_min, is
+    ``dy_states_over_ro``.
     """
     G, ro = c.material.g_kpa, c.geometry.ro_mm
     ro3 = ro ** 3
     keys = ("p_max_over_g", "p_min_over_g", "v_max_over_ro3", "v_min_over_ro3",
             "stroke_pmax_over_ro", "v_pmax_over_ro3", "dy_snap_over_ro", "dv_pmax_over_ro3",
             "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
-            "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2")
+            "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro")
     out = dict.fromkeys(keys)
     fi, fd = c.infl, c.defl
     floor = 1e-4 * G
@@ -676,11 +685,13 @@ def thresholds(c: Curve) -> dict:
         j0, j1 = max(i - 1, 0), min(i + 1, len(d["v"]) - 1)
         return float((d["y"][j1] - d["y"][j0]) / (d["v"][j1] - d["v"][j0]))
 
+    y_pmax = None
     up = _extremum(fi["v"], fi["p"], +1, floor)
     if up is not None:
         i, vx, px = up
         out["p_max_over_g"], out["v_pmax_over_ro3"] = px / G, vx / ro3
         out["dpdf_pmax_ro2"] = slope(fi, i) * ro ** 2
+        y_pmax = float(np.interp(vx, fi["v"][:i + 2], fi["y"][:i + 2]))
         # the branch that regains p_max: past the isochoric snap, or the same one further on
         after = i + 1
         if c.v_snap_infl is not None:
@@ -699,6 +710,9 @@ def thresholds(c: Curve) -> dict:
         i, vx, px = down
         out["p_min_over_g"], out["v_pmin_over_ro3"] = px / G, vx / ro3
         out["dpdf_pmin_ro2"] = slope(fd, i) * ro ** 2
+        if y_pmax is not None:  # S8: the apex's travel between the two thresholds' states
+            y_pmin = float(np.interp(-vx, -fd["v"][:i + 2], fd["y"][:i + 2]))
+            out["dy_states_over_ro"] = (y_pmin - y_pmax) / ro
         hit = _crossing(fi["v"], fi["p"], px, 0)  # the inflation branch, rising from p = 0
         if hit is not None and px > 0:
             j, f = hit

@@ -109,8 +109,9 @@ def run_point(point: Point) -> dict:
 
 
 def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str | None = None,
-              progress: bool = True) -> list[dict]:
-    """Results of every point, computing only those not in the cache."""
+              progress: bool = True, retry_failed: bool = True) -> list[dict]:
+    """Results of every point, computing only those not in the cache (and, with
+    ``retry_failed``, those cached as failed: a failure may have been a bug since fixed)."""
     cache = Path(cache_dir)
     cache.mkdir(parents=True, exist_ok=True)
     results: dict[str, dict] = {}
@@ -119,9 +120,11 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
         f = cache / f"{p.key()}.json"
         if f.exists():
             try:
-                # thresholds from the current code: their definitions may have changed since
-                results[p.key()] = rethreshold(json.loads(f.read_text()))
-                continue
+                cached = json.loads(f.read_text())
+                if cached.get("status") == "ok" or not retry_failed:
+                    # thresholds from the current code: their definitions may have changed
+                    results[p.key()] = rethreshold(cached)
+                    continue
             except json.JSONDecodeError:
                 pass  # a file cut short by a crash: compute it again
         todo.append(p)

@@ -342,6 +342,148 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
         click.echo(f"  failed ({r['theta_deg']} deg, {r['ts_over_ro']}): {r['reason']}")
 
 
+def _chart(study):
+    from snapbench.design.chart import Chart, ChartError
+
+    try:
+        return Chart.load(study)
+    except ChartError as e:
+        raise BadInput(str(e)) from None
+
+
+_STUDY = click.option("--study", type=click.Path(dir_okay=False),
+                      help="Study dataset JSON (default: the shipped design/data one).")
+
+
+@design.command("chart")
+@click.option("--out", required=True, type=click.Path(dir_okay=False),
+              help="Image to write: .png or .svg.")
+@click.option("--quantity", "quantities", multiple=True, default=("p_max", "p_min"),
+              show_default=True, help="Chart(s) to draw: p_max, p_min, dv, dv_min, dy, du, "
+              "p_ratio, dv_ratio, dpdf; or all.")
+@click.option("--g", "g_text", default=None, help="Material G, to label the inset in kPa.")
+@_STUDY
+def design_chart(out, quantities, g_text, study):
+    """The selection chart (S6.1, Fig. 3B / S17-S20) from the study dataset."""
+    from snapbench.design.chart import QUANTITIES
+    from snapbench.design.figures import plot_chart
+
+    if not out.lower().endswith((".png", ".svg")):
+        raise BadInput(f"--out {out!r}: give a .png or .svg file")
+    qs = list(QUANTITIES) if "all" in quantities else list(quantities)
+    bad = [q for q in qs if q not in QUANTITIES]
+    if bad:
+        raise BadInput(f"unknown --quantity {', '.join(bad)}: one of {', '.join(QUANTITIES)}")
+    chart = _chart(study)
+    g_kpa = _pressure_kpa(g_text, "--g") if g_text else None
+    plot_chart(chart, out, quantities=qs, g_kpa=g_kpa)
+    click.echo(f"{out}: {', '.join(qs)} over {len(chart.points)} study points "
+               f"({chart.provenance.get('model', '?')}, mesh {chart.provenance.get('mesh', '?')})")
+
+
+@design.command("invert")
+@click.option("--pmax", "pmax_text", required=True, help="Target p_max, e.g. 24kPa.")
+@click.option("--pmin", "pmin_text", required=True, help="Target p_min, e.g. 12kPa.")
+@click.option("--g", "g_text", help="Material G (S6.2); leave out with --dvmax/--dvmin (S6.3).")
+@click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o (S6.2).")
+@click.option("--dvmax", "dvmax_text", help="S6.3: target isochoric volume on inflation (uL).")
+@click.option("--dvmin", "dvmin_text", help="S6.3: target isochoric volume on deflation (uL).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_STUDY
+def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, as_json, study):
+    """Geometries with target thresholds: every contour intersection (S6.2), or with target
+    isochoric volumes also G and r_o (S6.3). Unreachable targets exit 2 with the range."""
+    from snapbench.analysis.importers import VOLUME_UNITS
+    from snapbench.design.chart import ChartError
+
+    pmax = _pressure_kpa(pmax_text, "--pmax")
+    pmin = _pressure_kpa(pmin_text, "--pmin")
+    if not pmax > 0 or not pmin < pmax:
+        raise BadInput(f"targets need 0 < p_max and p_min < p_max (got {pmax:g} and {pmin:g} kPa)")
+    chart = _chart(study)
+    four = dvmax_text is not None or dvmin_text is not None
+    try:
+        if four:
+            if g_text or dvmax_text is None or dvmin_text is None:
+                raise BadInput("S6.3 design takes --dvmax and --dvmin and no --g (G and r_o "
+                               "are outputs)")
+            dvmax = _quantity(dvmax_text, "--dvmax", VOLUME_UNITS, "ul", "520uL or 0.52mL")
+            dvmin = _quantity(dvmin_text, "--dvmin", VOLUME_UNITS, "ul", "300uL or 0.3mL")
+            designs = chart.invert_four(pmax, pmin, dvmax, dvmin)
+        else:
+            if not g_text:
+                raise BadInput("give --g (S6.2) or --dvmax and --dvmin (S6.3)")
+            g_kpa = _pressure_kpa(g_text, "--g")
+            ro = _length_mm(ro_text, "--ro")
+            designs = [{"theta_deg": d.theta_deg, "ts_over_ro": d.ts_over_ro, "ts_mm": d.ts_mm,
+                        "values": d.values, "sensitivity": d.sensitivity}
+                       for d in chart.invert(pmax / g_kpa, pmin / g_kpa, ro)]
+    except ChartError as e:
+        raise BadInput(str(e)) from None
+    if as_json:
+        click.echo(json.dumps({"designs": designs}))
+        return
+    for i, d in enumerate(designs, 1):
+        extra = f", G {d['g_kpa']:.4g} kPa, r_o {d['ro_mm']:.4g} mm" if four else ""
+        click.echo(f"design {i}: theta_s {d['theta_deg']:.2f} deg, t_s/r_o {d['ts_over_ro']:.4f} "
+                   f"(t_s {d['ts_mm']:.3f} mm){extra}")
+        sens = d["sensitivity"]
+        click.echo(f"  dp_max/dtheta {sens.get('dp_max_dtheta_per_deg', float('nan')):+.5f} G/deg, "
+                   f"dp_max/d(t_s/r_o) {sens.get('dp_max_dts_over_ro', float('nan')):+.4f} G; "
+                   f"stroke {d['values'].get('dy', float('nan')):.3f} r_o; "
+                   f"r_o^2 dp/dF_y {d['values'].get('dpdf', float('nan')):.3f}")
+
+
+@design.command("actuators")
+@click.option("--melody", required=True, help="Built-in melody (ode-to-joy).")
+@click.option("--material", default="pdms", show_default=True,
+              type=click.Choice(["pdms", "dragon-skin-30"]), help="Actuator material (sets G).")
+@click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+@click.option("--supply", "supply_text", default="60kPa", show_default=True,
+              help="Highest pressure the supply delivers.")
+@click.option("--gap", "gap_text", default="1.8kPa", show_default=True,
+              help="Smallest difference between two actuators' thresholds (S8).")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="Also draw the chart with the actuators marked (Fig. S25): .png or .svg.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_STUDY
+def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_json, study):
+    """The piano demonstrator's actuators (S8): orderings, thresholds, geometries."""
+    from snapbench.design import melodies, sequence
+    from snapbench.design.demonstrator import MATERIALS, DemonstratorError, design_actuators
+
+    w = _guard(melodies.builtin, melody)
+    result = _guard(sequence.solve, w, max_solutions=1)
+    if not result.feasible:
+        raise BadInput(f"{melody} cannot be played: " + (sequence.explain_unplayable(w) or ""))
+    sol = result.solutions[0]
+    g_kpa = MATERIALS[material]
+    ro = _length_mm(ro_text, "--ro")
+    chart = _chart(study)
+    try:
+        acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa, ro,
+                                supply_kpa=_pressure_kpa(supply_text, "--supply"),
+                                gap_kpa=_pressure_kpa(gap_text, "--gap"))
+    except DemonstratorError as e:
+        raise BadInput(str(e)) from None
+    if out:
+        from snapbench.design.figures import plot_chart
+
+        plot_chart(chart, out, markers=[(a.name, a.theta_deg, a.ts_over_ro) for a in acts],
+                   g_kpa=g_kpa)
+    doc = {"s_max": sol.s_max, "s_min": sol.s_min, "g_kpa": g_kpa, "ro_mm": ro,
+           "actuators": [a.__dict__ for a in acts]}
+    if as_json:
+        click.echo(json.dumps(doc))
+        return
+    click.echo(f"s_max {' < '.join(sol.s_max)}; s_min {' < '.join(sol.s_min)} ({material}, "
+               f"G {g_kpa:g} kPa, r_o {ro:g} mm)")
+    click.echo("note  p_max kPa  p_min kPa  theta_s deg  t_s/r_o")
+    for a in acts:
+        click.echo(f"{a.name:4}  {a.p_max_kpa:9.2f}  {a.p_min_kpa:9.2f}  {a.theta_deg:11.2f}  "
+                   f"{a.ts_over_ro:7.4f}")
+
+
 @main.group()
 def sim() -> None:
     """The simulated rig."""

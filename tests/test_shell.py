@@ -167,3 +167,28 @@ def test_ogden_with_one_term_alpha_2_is_neo_hooke():
     assert og["p_max_over_g"] == pytest.approx(nh["p_max_over_g"], rel=1e-9)
     with pytest.raises(GeometryError, match="initial shear modulus"):
         Material(model="ogden", ogden_mu=(1.0,), ogden_alpha=(3.0,)).umat()
+
+
+def test_study_caches_resumes_and_keeps_failures(tmp_path, monkeypatch):
+    import json
+
+    from snapbench.design import study
+
+    pts = [study.Point(46.0, 0.144, 1), study.Point(60.0, 0.46, 1)]  # the second breaks eq. 1
+    res = study.run_study(pts, tmp_path, workers=1, progress=False)
+    assert res[0]["status"] == "ok" and res[0]["p_max_over_g"] > 0
+    assert res[1]["status"] == "failed" and "eq. 1" in res[1]["reason"]
+    assert len(list(tmp_path.glob("*.json"))) == 2
+    # a second run reads the cache: the good point is not simulated again, the failed one is
+    calls = []
+    real = study.run_point
+    monkeypatch.setattr(study, "run_point", lambda p: calls.append(p) or real(p))
+    again = study.run_study(pts, tmp_path, workers=1, progress=False)
+    assert calls == [pts[1]]
+    # (thresholds recomputed from the stored curve, rounded to 1e-10)
+    assert again[0]["p_max_over_g"] == pytest.approx(res[0]["p_max_over_g"], rel=1e-6)
+    # the dataset ships thresholds, not curves
+    out = tmp_path / "d.json"
+    study.write_dataset(again, out, {"command": "test"})
+    doc = json.loads(out.read_text())
+    assert "curve" not in doc["points"][0] and doc["provenance"]["command"] == "test"

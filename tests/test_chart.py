@@ -1,0 +1,127 @@
+"""Selection chart, inverse design and the demonstrator (S6, S8) on the shipped study."""
+
+import json
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+from snapbench.design.chart import Chart, ChartError, default_dataset
+from snapbench.design.demonstrator import TABLE_S5, design_actuators, table_s5_orderings
+
+warnings.filterwarnings("ignore", module="felupe")
+CLI = [sys.executable, "-m", "snapbench.cli"]
+
+
+@pytest.fixture(scope="module")
+def chart():
+    return Chart.load()
+
+
+def test_shipped_dataset_has_provenance_and_every_point(chart):
+    data = json.loads(default_dataset().read_text())
+    prov = data["provenance"]
+    for key in ("command", "model", "mesh", "grid", "snapbench"):
+        assert key in prov
+    assert len(data["points"]) == 15 * 16  # the S6.1 grid
+    # every point completed or says why not
+    assert all(p["status"] == "ok" or p.get("reason") for p in data["points"])
+
+
+def test_query_takes_under_10_ms(chart):
+    chart.value("p_max", 40.0, 0.1)  # warm
+    t0 = time.perf_counter()
+    for k in range(200):
+        chart.value("p_max", 30.0 + k * 0.1, 0.1)
+    assert (time.perf_counter() - t0) / 200 < 0.010
+
+
+def test_inverse_design_lands_on_its_targets(chart):
+    rng = np.random.default_rng(5)
+    done = 0
+    for _ in range(200):
+        t, s = rng.uniform(28, 52), rng.uniform(0.07, 0.18)
+        a, b = chart.value("p_max", t, s), chart.value("p_min", t, s)
+        if not (np.isfinite(a) and np.isfinite(b) and b > 0):
+            continue
+        designs = chart.invert(float(a), float(b))
+        # one of the intersections is the geometry the targets came from ...
+        assert min(np.hypot((d.theta_deg - t) / 35, (d.ts_over_ro - s) / 0.15)
+                   for d in designs) < 0.02
+        # ... and every one of them has the targets
+        for d in designs:
+            assert d.values["p_max"] == pytest.approx(a, rel=0.01)
+            assert d.values["p_min"] == pytest.approx(b, rel=0.01, abs=2e-4)
+        done += 1
+        if done == 10:
+            break
+    assert done == 10
+
+
+def test_unreachable_target_names_the_range(chart):
+    with pytest.raises(ChartError, match="reaches p_max/G"):
+        chart.invert(0.5, 0.1)
+    r = subprocess.run(CLI + ["design", "invert", "--pmax", "500kPa", "--pmin", "10kPa",
+                              "--g", "262kPa", "--json"], capture_output=True, text=True)
+    assert r.returncode == 2 and "reaches p_max/G" in r.stderr
+    r = subprocess.run(CLI + ["design", "invert", "--pmax", "10kPa", "--pmin", "12kPa",
+                              "--g", "262kPa"], capture_output=True, text=True)
+    assert r.returncode == 2 and "p_min < p_max" in r.stderr
+
+
+def test_invert_cli_json(chart):
+    r = subprocess.run(CLI + ["design", "invert", "--pmax", "24kPa", "--pmin", "12kPa",
+                              "--g", "1000kPa", "--ro", "10mm", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    designs = json.loads(r.stdout)["designs"]
+    assert designs
+    for d in designs:
+        assert set(d) >= {"theta_deg", "ts_over_ro", "ts_mm"}
+        assert d["ts_mm"] == pytest.approx(10 * d["ts_over_ro"])
+
+
+def test_four_target_design_recovers_g_and_ro(chart):
+    t, s, g, ro = 42.0, 0.12, 500.0, 8.0
+    v = {k: float(chart.value(k, t, s)) for k in ("p_max", "p_min", "dv", "dv_min")}
+    designs = chart.invert_four(v["p_max"] * g, v["p_min"] * g, v["dv"] * ro ** 3,
+                                v["dv_min"] * ro ** 3)
+    best = min(designs, key=lambda d: abs(d["theta_deg"] - t) + 100 * abs(d["ts_over_ro"] - s))
+    assert best["g_kpa"] == pytest.approx(g, rel=0.03)
+    assert best["ro_mm"] == pytest.approx(ro, rel=0.03)
+
+
+def test_table_s5_geometries_play_ode_to_joy(chart):
+    s_max, s_min = table_s5_orderings(chart)
+    assert s_max == ["G4", "A4", "D4", "B4", "C5", "D5"]
+    assert s_min == ["D4", "G4", "A4", "B4", "C5", "D5"]
+
+
+def test_demonstrator_design_respects_its_constraints(chart):
+    s_max = ["G4", "A4", "D4", "B4", "C5", "D5"]
+    s_min = ["D4", "G4", "A4", "B4", "C5", "D5"]
+    acts = design_actuators(chart, s_max, s_min, 701.0, 10.0)
+    by = {a.name: a for a in acts}
+    pm = [by[k].p_max_kpa for k in s_max]
+    pn = [by[k].p_min_kpa for k in s_min]
+    for seq in (pm, pn):
+        for lo, hi in zip(seq, seq[1:]):
+            assert hi - lo >= max(1.8, 0.1 * lo) - 1e-9
+    for a in acts:  # the chart agrees with the thresholds reported at each geometry
+        assert chart.value("p_max", a.theta_deg, a.ts_over_ro) * 701 == pytest.approx(a.p_max_kpa)
+        assert chart.value("dy", a.theta_deg, a.ts_over_ro) >= 0.35
+
+
+def test_chart_cli_writes_png_and_svg(tmp_path):
+    for name in ("c.png", "c.svg"):
+        out = tmp_path / name
+        r = subprocess.run(CLI + ["design", "chart", "--out", str(out)], capture_output=True,
+                           text=True)
+        assert r.returncode == 0, r.stderr
+        assert out.stat().st_size > 10_000
+    r = subprocess.run(CLI + ["design", "chart", "--out", str(tmp_path / "c.gif")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
