@@ -49,6 +49,37 @@ def main() -> None:
         print(f"| ({th}°, {ts}) | {r['p_max_over_g']:.4f} | {pmax} | {e * 100:+.1f} % | "
               f"{'yes' if abs(e) <= 0.10 else 'no'} | {pm} | {pmin} | {d} | {ok} | "
               f"{closure:.1e} | {s:.0f} |")
+    grid_checks()
+
+
+def grid_checks() -> None:
+    """The issue's grid-wide checks on the shipped study (design/data)."""
+    import json
+    import math
+
+    from snapbench.design.chart import Chart, default_dataset
+    from snapbench.design.demonstrator import table_s5_orderings
+
+    data = json.loads(default_dataset().read_text())
+    ok = [p for p in data["points"] if p["status"] == "ok"]
+    print(f"\ngrid: {default_dataset().name}, {len(ok)} of {len(data['points'])} points ok")
+    for key, pub in (("p_max_over_g", (0.002, 0.142)), ("p_min_over_g", (-0.003, 0.101))):
+        vals = [p[key] for p in ok if p[key] is not None]
+        lo, hi = min(vals), max(vals)
+        e_lo, e_hi = (lo - pub[0]) / abs(pub[0]), (hi - pub[1]) / abs(pub[1])
+        verdict = "yes" if max(abs(e_lo), abs(e_hi)) <= 0.20 else "no"
+        print(f"  {key} span {lo:.4f} to {hi:.4f} (published {pub[0]} to {pub[1]}: "
+              f"{e_lo * 100:+.0f} %, {e_hi * 100:+.0f} %; within 20 %: {verdict})")
+    # bistability (p_min < 0) against theta_s^2 r_o / t_s > 7.1
+    pts = [(math.radians(p["theta_deg"]) ** 2 / p["ts_over_ro"], p["p_min_over_g"] < 0)
+           for p in ok if p["p_min_over_g"] is not None]
+    agree = sum((x > 7.1) == b for x, b in pts)
+    best = max((sum((x > c) == b for x, b in pts), c) for c in [2 + 0.05 * k for k in range(400)])
+    print(f"  bistability: p_min < 0 exactly where theta^2 r_o/t_s > 7.1 at {agree} of "
+          f"{len(pts)} points; the best single threshold, {best[1]:.2f}, separates {best[0]}")
+    s_max, s_min = table_s5_orderings(Chart.load())
+    print(f"  Table S5 geometries: s_max {' '.join(s_max)} (paper G4 A4 D4 B4 C5 D5), "
+          f"s_min {' '.join(s_min)} (paper D4 G4 A4 B4 C5 D5)")
 
 
 if __name__ == "__main__":

@@ -37,6 +37,11 @@ QUANTITIES = {
 }
 
 
+# ratios are taken of the smoothed fields (not smoothed themselves), so that a design read off
+# a ratio contour has exactly the ratio of the two fields it is built from
+DERIVED = {"p_ratio": ("p_min", "p_max"), "dv_ratio": ("dv_min", "dv")}
+
+
 class ChartError(ValueError):
     """A query or target the chart cannot answer; the message says what can be reached."""
 
@@ -94,20 +99,24 @@ class Chart:
         # (no snap found) are given the negative of the smallest hysteresis seen, so the
         # zero contour falls between them and their neighbours (the extrapolation)
         d = np.full((ts.size, th.size), np.nan)
-        simulated = np.zeros(d.shape, bool)
+        known = np.zeros(d.shape, bool)
+        flat = np.zeros(d.shape, bool)
         for p in ok:
             i = np.searchsorted(ts, p["ts_over_ro"])
             j = np.searchsorted(th, p["theta_deg"])
-            simulated[i, j] = True
             a, b = p.get("p_max_over_g"), p.get("p_min_over_g")
             if a is not None and b is not None:
                 d[i, j] = a - b
+                known[i, j] = True
+            elif a is None:  # no pressure maximum: no snap, no hysteresis
+                flat[i, j] = known[i, j] = True
         pos = d[np.isfinite(d) & (d > 0)]
         if pos.size == 0:
             raise ChartError("no point of the study has hysteresis (p_max > p_min)")
-        d[simulated & ~np.isfinite(d)] = -pos.min()
-        # grid points that failed (or are missing) take their nearest simulated neighbour's
-        # value: they say nothing about the boundary
+        d[flat] = -pos.min()
+        simulated = known
+        # grid points that failed, are missing, or lack a p_min take their nearest known
+        # neighbour's value: they say nothing about the boundary
         if (~simulated).any():
             from scipy.interpolate import NearestNDInterpolator
 
@@ -125,7 +134,12 @@ class Chart:
         for k, y in enumerate(np.arange(0.0, 1.0 + 1e-9, h * math.sqrt(3) / 2)):
             x = np.arange(0.0 if k % 2 == 0 else h / 2, 1.0 + 1e-9, h)
             rows.append(np.column_stack([x, np.full(x.size, y)]))
-        nodes = np.vstack(rows + [self.xy])
+        edge_pts = np.linspace(0.0, 1.0, int(round(1 / h)) + 1)
+        border = np.vstack([np.column_stack([edge_pts, np.zeros_like(edge_pts)]),
+                            np.column_stack([edge_pts, np.ones_like(edge_pts)]),
+                            np.column_stack([np.zeros_like(edge_pts), edge_pts]),
+                            np.column_stack([np.ones_like(edge_pts), edge_pts])])
+        nodes = np.unique(np.round(np.vstack(rows + [border, self.xy]), 9), axis=0)
         inside = self._hysteretic(nodes) > 0
         nodes = nodes[inside]
         tri = mtri.Triangulation(nodes[:, 0], nodes[:, 1])
@@ -138,6 +152,8 @@ class Chart:
         self.nodes = nodes
         self._interp = {}
         for name, (_, _, iso) in QUANTITIES.items():
+            if name in DERIVED:
+                continue
             vals = np.array([np.nan if _value(p, name) is None else _value(p, name)
                              for p in ok], float)
             good = np.isfinite(vals)
@@ -175,10 +191,20 @@ class Chart:
         return ((np.asarray(theta_deg, float) - self.lo[0]) / self.span[0],
                 (np.asarray(ts_over_ro, float) - self.lo[1]) / self.span[1])
 
+    @property
+    def quantities(self) -> list[str]:
+        """The quantities this study has data for."""
+        return [q for q in QUANTITIES
+                if q in self._interp or all(x in self._interp for x in DERIVED.get(q, ("-",)))]
+
     def value(self, name: str, theta_deg, ts_over_ro):
         """A quantity at (theta_s in degrees, t_s/r_o); NaN outside the region."""
+        if name in DERIVED and name in self.quantities:
+            a, b = DERIVED[name]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return self.value(a, theta_deg, ts_over_ro) / self.value(b, theta_deg, ts_over_ro)
         if name not in self._interp:
-            raise ChartError(f"no data for {name!r}: one of {', '.join(self._interp)}")
+            raise ChartError(f"no data for {name!r}: one of {', '.join(self.quantities)}")
         u, v = self.normalise(theta_deg, ts_over_ro)
         z = self._interp[name](u, v)
         return np.ma.filled(z.astype(float), np.nan)
@@ -193,7 +219,7 @@ class Chart:
     def ranges(self) -> dict:
         """The smallest and largest value of each quantity over the region."""
         out = {}
-        for name in self._interp:
+        for name in self.quantities:
             z = self.field(name, 121)[2]
             if np.isfinite(z).any():
                 out[name] = (float(np.nanmin(z)), float(np.nanmax(z)))
@@ -224,7 +250,7 @@ class Chart:
 
     def design(self, theta_deg: float, ts_over_ro: float, ro_mm: float) -> Design:
         """Every chart quantity and the threshold sensitivities at one geometry."""
-        vals = {k: float(self.value(k, theta_deg, ts_over_ro)) for k in self._interp}
+        vals = {k: float(self.value(k, theta_deg, ts_over_ro)) for k in self.quantities}
         sens = {}
         for k in ("p_max", "p_min"):
             if k in self._interp:

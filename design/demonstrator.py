@@ -44,7 +44,7 @@ def allowed(chart, g_kpa: float, *, stroke_min: float = 0.35, dtheta_max: float 
     thresholds in kPa: arrays theta, ts, p_max, p_min."""
     T, S, pmax = chart.field("p_max", n)
     pmin = chart.field("p_min", n)[2]
-    dy = chart.field("dy", n)[2] if "dy" in chart._interp else np.full_like(pmax, np.nan)
+    dy = chart.field("dy", n)[2] if "dy" in chart.quantities else np.full_like(pmax, np.nan)
     dth = T[0, 1] - T[0, 0]
     dts = S[1, 0] - S[0, 0]
     d_theta = np.gradient(pmax, dth, axis=1)
@@ -63,50 +63,50 @@ def _gap(a: float, gap_kpa: float, margin: float) -> float:
 def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
           margin: float = 0.10) -> list[int]:
     """Indices into ``cand`` for the notes of s_max (in that order): p_max ascending along
-    s_max and p_min ascending along s_min, neighbours apart by the gap and margin. Depth-first,
-    each note taking the lowest p_max that leaves the rest feasible."""
-    rank_min = {x: i for i, x in enumerate(s_min)}
+    s_max and p_min ascending along s_min, neighbours apart by the gap and the margin.
+
+    The p_min of each note is aimed at a ladder of levels q0 + rank * dq (its rank in s_min);
+    along s_max each note then takes the lowest p_max that keeps the order with a candidate
+    near its level. The ladders are tried from the tightest up; the first that fits wins.
+    """
+    rank = {x: i for i, x in enumerate(s_min)}
     P, Q = cand["p_max"], cand["p_min"]
     order = np.argsort(P, kind="stable")
-    chosen: list[int] = []
-
-    def fits(k: int, i: int) -> bool:
-        note = s_max[k]
-        if k and P[i] < P[chosen[-1]] + _gap(P[chosen[-1]], gap_kpa, margin):
-            return False
-        for j, prev in zip(chosen, s_max):
-            if rank_min[note] > rank_min[prev]:
-                if Q[i] < Q[j] + _gap(Q[j], gap_kpa, margin):
-                    return False
-            elif Q[j] < Q[i] + _gap(Q[i], gap_kpa, margin):
-                return False
-        return True
-
-    budget = [20000]
-
-    def dfs(k: int) -> bool:
-        if k == len(s_max):
-            return True
-        tried = 0
-        for i in order:
-            if budget[0] <= 0:
-                return False
-            budget[0] -= 1
-            if fits(k, i):
-                chosen.append(int(i))
-                if dfs(k + 1):
-                    return True
-                chosen.pop()
-                tried += 1
-                if tried >= 40:  # enough alternatives at this depth
+    P, Q = P[order], Q[order]
+    qtop = float(Q.max())
+    n = len(s_max)
+    for dq in (1.0, 1.25, 1.5, 2.0, 2.5, 3.0):
+        step = max(gap_kpa, 0.0) * dq
+        for q0 in np.arange(0.2, max(qtop - (n - 1) * step, 0.2) + 1e-9, 0.4):
+            levels = [q0 + k * step for k in range(n)]
+            # the ladder must also keep the margin between neighbours
+            if any(hi - lo < _gap(lo, gap_kpa, margin) for lo, hi in zip(levels, levels[1:])):
+                continue
+            band = 0.25 * step
+            chosen: list[int] = []
+            last = None
+            for note in s_max:
+                q = levels[rank[note]]
+                lo = 0 if last is None else np.searchsorted(P, last + _gap(last, gap_kpa, margin))
+                hit = np.flatnonzero(np.abs(Q[lo:] - q) <= band)
+                if hit.size == 0:
                     break
-        return False
+                i = lo + int(hit[0])
+                chosen.append(i)
+                last = P[i]
+            if len(chosen) == n and _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa,
+                                              margin):
+                return [int(order[i]) for i in chosen]
+    raise DemonstratorError(
+        f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa and {margin:.0%} "
+        f"apart inside the allowed region ({P.size} candidate geometries, p_min up to "
+        f"{qtop:.1f} kPa)")
 
-    if not dfs(0):
-        raise DemonstratorError(
-            f"no placement of {len(s_max)} actuators keeps p_max and p_min {gap_kpa} kPa and "
-            f"{margin:.0%} apart inside the allowed region ({P.size} candidate geometries)")
-    return chosen
+
+def _ordered(q, ranks, gap_kpa, margin) -> bool:
+    by_rank = [x for _, x in sorted(zip(ranks, q))]
+    return all(hi - lo >= _gap(lo, gap_kpa, margin) - 1e-9
+               for lo, hi in zip(by_rank, by_rank[1:]))
 
 
 def design_actuators(chart, s_max: list, s_min: list, g_kpa: float, ro_mm: float, **kw):

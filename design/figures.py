@@ -61,7 +61,7 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
 
     from .chart import QUANTITIES
 
-    quantities = [q for q in quantities if q in chart._interp]
+    quantities = [q for q in quantities if q in chart.quantities]
     n = len(quantities)
     ncol = min(n, 3)
     nrow = -(-n // ncol)
@@ -78,7 +78,7 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
         cs = ax.contour(T, S, Z, levels=levels[::2], colors="k", linewidths=0.6)
         ax.clabel(cs, fmt="%.3g", fontsize=7)
         fig.colorbar(cf, ax=ax, label=QUANTITIES[name][1])
-        pmin = chart.field("p_min")[2] if "p_min" in chart._interp else None
+        pmin = chart.field("p_min")[2] if "p_min" in chart.quantities else None
         if pmin is not None and np.nanmin(pmin) < 0:
             ax.contourf(T, S, np.where(pmin < 0, 1.0, np.nan), levels=[0.5, 1.5],
                         hatches=["//"], colors="none")
@@ -97,7 +97,7 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
         ax.set_ylim(lo[1], lo[1] + span[1])
         ax.set_title(QUANTITIES[name][1])
     # inset: every (p_max, p_min) the region reaches, as in Fig. 4D
-    if "p_max" in chart._interp and "p_min" in chart._interp:
+    if "p_max" in chart.quantities and "p_min" in chart.quantities:
         ax = axes.ravel()[0].inset_axes([0.62, 0.62, 0.36, 0.36])
         a = chart.field("p_max", 81)[2].ravel()
         b = chart.field("p_min", 81)[2].ravel()
