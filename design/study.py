@@ -171,3 +171,46 @@ def write_dataset(results: list[dict], path: str | Path, provenance: dict) -> No
     in the cache: the dataset ships in the repository and the chart needs the numbers only)."""
     points = [{k: v for k, v in r.items() if k != "curve"} for r in results]
     Path(path).write_text(json.dumps({"provenance": provenance, "points": points}, indent=0))
+
+
+def import_simulations(paths) -> list[dict]:
+    """A study from a lab's own simulation files (the JSON shape of #4's importer, e.g. the
+    authors' Abaqus scripts or ``design simulate --out``): one point per file, thresholds by
+    the S5 analysis. Each file's ``params`` must give theta_deg and ts_over_ro (or ts_mm with
+    ro_mm), and g_kpa for the normalisation; ro_mm defaults to 10."""
+    from snapbench.analysis.importers import ImportError_, read_simulation_json
+    from snapbench.analysis.thresholds import AnalysisError, analyze
+
+    out = []
+    for path in paths:
+        row = {"source": str(path), "model": "imported"}
+        try:
+            rec = read_simulation_json(path)
+            prm = rec["params"]
+            ro = float(prm.get("ro_mm", 10.0))
+            ts = (float(prm["ts_over_ro"]) if "ts_over_ro" in prm
+                  else float(prm["ts_mm"]) / ro if "ts_mm" in prm else None)
+            if "theta_deg" not in prm or ts is None or "g_kpa" not in prm:
+                raise StudyError(f"{path}: params need theta_deg, ts_over_ro (or ts_mm) and "
+                                 f"g_kpa; found {sorted(prm)}")
+            g = float(prm["g_kpa"])
+            row.update(theta_deg=float(prm["theta_deg"]), ts_over_ro=float(ts))
+            r = analyze(rec["volume_ul"], rec["p_kpa"], y=rec.get("y"), allie=rec.get("allie"),
+                        allvd=rec.get("allvd"), events=True)
+            iso = r.get("isochoric") or {}
+
+            def norm(x, scale):
+                return None if x is None else x / scale
+
+            row.update(
+                p_max_over_g=norm(r.get("p_max_kpa"), g), p_min_over_g=norm(r.get("p_min_kpa"), g),
+                v_max_over_ro3=norm(iso.get("v_inflation_ul"), ro ** 3),
+                v_min_over_ro3=norm(iso.get("v_deflation_ul"), ro ** 3),
+                status="ok")
+            cyc = (r.get("cycles") or [{}])[0]
+            if cyc.get("dy_pmax_mm") is not None:
+                row["stroke_pmax_over_ro"] = cyc["dy_pmax_mm"] / ro
+        except (ImportError_, AnalysisError, StudyError, KeyError, TypeError, ValueError) as e:
+            row.update(status="failed", reason=f"{type(e).__name__}: {e}")
+        out.append(row)
+    return out

@@ -309,14 +309,37 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json)
               type=click.Path(file_okay=False), help="One file per point: rerunning resumes.")
 @click.option("--out", default=None, type=click.Path(dir_okay=False),
               help="Dataset JSON to write (default: design/data/study-mesh<N>.json).")
-def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache_dir, out):
-    """Run the shell model over a (theta_s, t_s/r_o) grid (S6.1); resumable, cached per point."""
+@click.option("--import", "imports", multiple=True, type=click.Path(exists=True),
+              help="Build the study from simulation JSON files (e.g. Abaqus results in #4's "
+                   "shape) or folders of them instead of simulating; needs --out.")
+def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache_dir, out,
+                 imports):
+    """Run the shell model over a (theta_s, t_s/r_o) grid (S6.1); resumable, cached per point.
+    With --import, a study from a lab's own simulation files (`design chart --study` reads it)."""
     import platform
 
     from snapbench import __version__ as version
     from snapbench.design.shell import MODEL_VERSION
-    from snapbench.design.study import DEFAULT_GRID, StudyError, grid_points, run_study, \
-        write_dataset
+    from snapbench.design.study import DEFAULT_GRID, StudyError, grid_points, \
+        import_simulations, run_study, write_dataset
+
+    if imports:
+        if not out:
+            raise BadInput("--import needs --out: the dataset file to write")
+        from pathlib import Path
+
+        files = []
+        for x in imports:
+            files += sorted(Path(x).glob("*.json")) if os.path.isdir(x) else [Path(x)]
+        results = import_simulations(files)
+        write_dataset(results, out, {"command": "snapbench design study " + " ".join(sys.argv[3:]),
+                                     "model": "imported", "snapbench": version,
+                                     "files": [str(f) for f in files]})
+        failed = [r for r in results if r["status"] != "ok"]
+        click.echo(f"{len(results)} files, {len(failed)} not usable -> {out}")
+        for r in failed[:20]:
+            click.echo(f"  {r['source']}: {r['reason']}")
+        return
 
     theta = theta_axis or DEFAULT_GRID["theta_deg"]
     ts = ts_axis or DEFAULT_GRID["ts_over_ro"]
@@ -327,8 +350,8 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
     except StudyError as e:
         raise BadInput(str(e)) from None
     failed = [r for r in results if r["status"] != "ok"]
-    out = out or os.path.join(os.path.dirname(__file__), "..", "design", "data",
-                              f"study-mesh{mesh}.json")
+    out = out or os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "design",
+                                               "data", f"study-mesh{mesh}.json"))
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     write_dataset(results, out, {
         "command": "snapbench design study " + " ".join(sys.argv[3:]),

@@ -145,3 +145,37 @@ def test_chart_cli_writes_png_and_svg(tmp_path):
     r = subprocess.run(CLI + ["design", "chart", "--out", str(tmp_path / "c.gif")],
                        capture_output=True, text=True)
     assert r.returncode == 2
+
+
+def test_a_labs_own_simulations_become_a_study(tmp_path):
+    # one simulated cycle in the simulation-JSON shape, re-labelled over a 3 x 3 grid with
+    # pressures scaled per point, stands in for a lab's Abaqus files
+    sim = tmp_path / "sim.json"
+    r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.144",
+                              "--mesh", "1", "--g", "262kPa", "--out", str(sim)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(sim.read_text())
+    folder = tmp_path / "abaqus"
+    folder.mkdir()
+    for i, th in enumerate((30.0, 40.0, 50.0)):
+        for j, ts in enumerate((0.08, 0.12, 0.16)):
+            d = json.loads(json.dumps(doc))
+            d["params"].update(theta_deg=th, ts_over_ro=ts)
+            f = 1 + 0.2 * i + 0.1 * j
+            d["p"] = {k: [x * f for x in v] for k, v in doc["p"].items()}
+            (folder / f"run-{i}{j}.json").write_text(json.dumps(d))
+    (folder / "broken.json").write_text("{")
+    out = tmp_path / "study.json"
+    r = subprocess.run(CLI + ["design", "study", "--import", str(folder), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "10 files, 1 not usable" in r.stdout
+    data = json.loads(out.read_text())
+    base = next(p for p in data["points"] if p.get("theta_deg") == 30.0
+                and p.get("ts_over_ro") == 0.08)
+    scaled = next(p for p in data["points"] if p.get("theta_deg") == 50.0
+                  and p.get("ts_over_ro") == 0.16)
+    assert scaled["p_max_over_g"] == pytest.approx(1.6 * base["p_max_over_g"], rel=1e-3)
+    chart = Chart.load(out)
+    assert chart.value("p_max", 30.0, 0.08) == pytest.approx(base["p_max_over_g"], rel=0.1)
