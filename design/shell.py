@@ -368,8 +368,9 @@ class _Tracer:
 
     def segment(self, s: _State, tan: np.ndarray, stop, max_steps: int, record):
         """Follow the path from s along tan (from :meth:`tangent`) until stop(state, tangent)
-        is true or the volume turns. Returns the state, its tangent and whether it ended at a
-        turning point (the state returned is then the first past it). Where the stability at
+        is true or the volume turns. Returns the state, its tangent and the event: None
+        (stopped), "turn" (the state returned is the first past the turning point) or "stuck"
+        (no step from the state returned converges, down to a step of 1e-7). Where the stability at
         fixed volume changes while the volume goes on (a bifurcation, which this path passes
         through on whichever branch the corrector finds) the state is noted in
         :attr:`bifurcations`."""
@@ -412,9 +413,9 @@ class _Tracer:
                     break
                 ds *= 0.5
                 if ds < 1e-7:
-                    raise SolverError(
-                        f"no convergence at V/r_o^3 = {s.v / self.ro3:.4f} (absolute), "
-                        f"p/G = {s.p / self.G:.4f}: the step size fell below 1e-7")
+                    # no equilibrium continues the path from s (a cusp, or cells about to
+                    # turn inside out): the caller lets the shell move on dynamically
+                    return s, tan, "stuck"
             new = np.r_[xi, pi, vi] - xs
             new /= np.linalg.norm(new * w)
             if nfact:  # the last iterate's factorisation: within tolerance of the solution
@@ -422,14 +423,14 @@ class _Tracer:
             turned = np.sign(new[n + 1]) != np.sign(tan[n + 1])
             s = _State(xi, pi, vi)
             if turned:
-                return s, new, True
+                return s, new, "turn"
             if sign * last < 0:
                 self.bifurcations.append((s.v, s.p, sign))
             last = sign or last
             record(s)
             tan = new
             if stop(s, tan):
-                return s, tan, False
+                return s, tan, None
             ds = min(self.ds_max, ds * (1.6 if nfact <= 3 else (1.0 if nfact <= 5 else 0.5)))
         raise SolverError(f"segment not complete after {max_steps} steps "
                           f"(p/G = {s.p / self.G:.4f})")
@@ -551,12 +552,21 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
 
     def stroke(s, direction, stop, name, last_snap=False):
         """Trace a stroke from s, snapping at every turning point in volume (with
-        ``last_snap``, ending at the second one instead)."""
+        ``last_snap``, ending at the second one instead), and snapping the same way where the
+        path cannot be continued (at most three times a stroke)."""
+        stuck = 0
         while True:
             tan = T.tangent(s, direction)
-            s, tan, turned = T.segment(s, tan, stop, max_steps, rec(name))
-            if not turned or (last_snap and snaps[name]):
+            s, tan, event = T.segment(s, tan, stop, max_steps, rec(name))
+            if event is None or (last_snap and snaps[name]):
                 return s
+            if event == "stuck":
+                stuck += 1
+                if stuck > 3:
+                    raise SolverError(f"no convergence at V/r_o^3 = {(s.v - v0) / ro3:.4f}, "
+                                      f"p/G = {s.p / G:.4f}, even after snapping past it")
+                notes.append(f"the {name}ation path could not be continued at V/r_o^3 = "
+                             f"{(s.v - v0) / ro3:.4f}, p/G = {s.p / G:.5f}: snapped from there")
             snaps[name].append(s.v - v0)
             y_before = model.apex_y()
             s = T.snap(s, direction * 0.02 * ro3)

@@ -192,3 +192,18 @@ def test_study_caches_resumes_and_keeps_failures(tmp_path, monkeypatch):
     study.write_dataset(again, out, {"command": "test"})
     doc = json.loads(out.read_text())
     assert "curve" not in doc["points"][0] and doc["provenance"]["command"] == "test"
+
+
+@pytest.mark.parametrize("theta,ts", [(60.0, 0.20), (60.0, 0.05), (20.0, 0.05), (55.0, 0.20),
+                                      (20.0, 0.20)])
+def test_domain_edges_complete_and_close(theta, ts):
+    # stress test at the corners of the S6.1 domain and at theta_s = 60 deg (2 across)
+    from snapbench.design import study
+
+    r = study.run_point(study.Point(theta, ts, 2))
+    assert r["status"] == "ok", r.get("reason")
+    assert r["closure_error"] < 1e-4
+    if theta == 20.0 and ts == 0.20:  # too shallow and thick to snap: no maximum at all
+        assert r["p_max_over_g"] is None and any("no turning point" in n for n in r["notes"])
+    else:
+        assert r["p_max_over_g"] > 0
