@@ -201,11 +201,6 @@ class ShellModel:
             return Condensed(self._c, self._put(x), p, shift, force)
         return _Whole(self, x, p, shift, force)
 
-    def load_vector(self, x: np.ndarray | None = None) -> np.ndarray:
-        """dV/du (the virtual work of a unit follower pressure), free dofs."""
-        self._c.cavity(self._put(x), False)
-        return self._c.load_vector()
-
     def volume(self, x: np.ndarray | None = None) -> float:
         """Cavity volume (mm^3): V = integral of pi r^2 dz along the deformed inner boundary,
         exact for the quadratic element edges."""
