@@ -53,16 +53,23 @@ def main() -> None:
 
 
 def grid_checks() -> None:
-    """The issue's grid-wide checks on the shipped study (design/data)."""
+    """The issue's grid-wide checks on every shipped study (design/data)."""
+    from snapbench.design.chart import DATA
+
+    for path in sorted(DATA.glob("study-mesh*.json")):
+        grid_check(path)
+
+
+def grid_check(path) -> None:
     import json
     import math
 
-    from snapbench.design.chart import Chart, default_dataset
+    from snapbench.design.chart import Chart
     from snapbench.design.demonstrator import table_s5_orderings
 
-    data = json.loads(default_dataset().read_text())
+    data = json.loads(path.read_text())
     ok = [p for p in data["points"] if p["status"] == "ok"]
-    print(f"\ngrid: {default_dataset().name}, {len(ok)} of {len(data['points'])} points ok")
+    print(f"\ngrid: {path.name}, {len(ok)} of {len(data['points'])} points ok")
     for key, pub in (("p_max_over_g", (0.002, 0.142)), ("p_min_over_g", (-0.003, 0.101))):
         vals = [p[key] for p in ok if p[key] is not None]
         lo, hi = min(vals), max(vals)
@@ -77,7 +84,7 @@ def grid_checks() -> None:
     best = max((sum((x > c) == b for x, b in pts), c) for c in [2 + 0.05 * k for k in range(400)])
     print(f"  bistability: p_min < 0 exactly where theta^2 r_o/t_s > 7.1 at {agree} of "
           f"{len(pts)} points; the best single threshold, {best[1]:.2f}, separates {best[0]}")
-    s_max, s_min = table_s5_orderings(Chart.load())
+    s_max, s_min = table_s5_orderings(Chart.load(path))
     print(f"  Table S5 geometries: s_max {' '.join(s_max)} (paper G4 A4 D4 B4 C5 D5), "
           f"s_min {' '.join(s_min)} (paper D4 G4 A4 B4 C5 D5)")
 

@@ -46,12 +46,16 @@ class ChartError(ValueError):
     """A query or target the chart cannot answer; the message says what can be reached."""
 
 
+DEFAULT_STUDY = "study-mesh4.json"  # the one docs, tests and benchmarks are computed from
+
+
 def default_dataset() -> Path:
-    """The shipped study (design/data/), the finest mesh present."""
-    files = sorted(DATA.glob("study-mesh*.json"), key=lambda f: int(f.stem[10:] or 0))
-    if not files:
-        raise ChartError("no study dataset in design/data: run `snapbench design study`")
-    return files[-1]
+    """The shipped study the chart reads by default (design/data/); others beside it are
+    read with ``--study``."""
+    path = DATA / DEFAULT_STUDY
+    if not path.exists():
+        raise ChartError(f"no study dataset {path}: run `snapbench design study --mesh 4`")
+    return path
 
 
 def _value(point: dict, name: str):

@@ -75,28 +75,31 @@ def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
     P, Q = P[order], Q[order]
     qtop = float(Q.max())
     n = len(s_max)
-    for dq in (1.0, 1.25, 1.5, 2.0, 2.5, 3.0):
-        step = max(gap_kpa, 0.0) * dq
-        for q0 in np.arange(0.2, max(qtop - (n - 1) * step, 0.2) + 1e-9, 0.4):
-            levels = [q0 + k * step for k in range(n)]
-            # the ladder must also keep the margin between neighbours
-            if any(hi - lo < _gap(lo, gap_kpa, margin) for lo, hi in zip(levels, levels[1:])):
-                continue
-            band = 0.25 * step
-            chosen: list[int] = []
-            last = None
-            for note in s_max:
-                q = levels[rank[note]]
-                lo = 0 if last is None else np.searchsorted(P, last + _gap(last, gap_kpa, margin))
-                hit = np.flatnonzero(np.abs(Q[lo:] - q) <= band)
-                if hit.size == 0:
-                    break
-                i = lo + int(hit[0])
-                chosen.append(i)
-                last = P[i]
-            if len(chosen) == n and _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa,
-                                              margin):
-                return [int(order[i]) for i in chosen]
+    ladders = [(dq, q0, wide) for dq in (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)
+               for q0 in np.arange(0.1, max(qtop - 5 * gap_kpa * dq, 0.1) + 1e-9, 0.2)
+               for wide in (False, True)]
+    for dq, q0, wide in ladders:
+        step = gap_kpa * dq
+        levels = [q0 + k * step for k in range(n)]
+        # a band that keeps neighbours their gap apart, or a wider one (a quarter of the
+        # step) that the final check may still accept
+        bands = [0.25 * step if wide else 0.5 * (step - _gap(q, gap_kpa, margin))
+                 for q in levels]
+        if min(bands) <= 0:
+            continue
+        chosen: list[int] = []
+        last = None
+        for note in s_max:
+            q, band = levels[rank[note]], bands[rank[note]]
+            lo = 0 if last is None else np.searchsorted(P, last + _gap(last, gap_kpa, margin))
+            hit = np.flatnonzero(np.abs(Q[lo:] - q) <= band)
+            if hit.size == 0:
+                break
+            i = lo + int(hit[0])
+            chosen.append(i)
+            last = P[i]
+        if len(chosen) == n and _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa, margin):
+            return [int(order[i]) for i in chosen]
     raise DemonstratorError(
         f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa and {margin:.0%} "
         f"apart inside the allowed region ({P.size} candidate geometries, p_min up to "

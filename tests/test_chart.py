@@ -21,8 +21,10 @@ def chart():
     return Chart.load()
 
 
-def test_shipped_dataset_has_provenance_and_every_point(chart):
-    data = json.loads(default_dataset().read_text())
+@pytest.mark.parametrize("name", ["study-mesh4.json", "study-mesh6.json"])
+def test_shipped_datasets_have_provenance_and_every_point(name):
+    data = json.loads((default_dataset().parent / name).read_text())
+    assert data["provenance"]["mesh"] == int(name[10])
     prov = data["provenance"]
     for key in ("command", "model", "mesh", "grid", "snapbench"):
         assert key in prov
