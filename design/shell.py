@@ -490,7 +490,7 @@ class _Tracer:
     def _rest(self, u, p, vt) -> _State | None:
         """Static Newton at volume vt from (u, p): the equilibrium if it converges to a stable
         one (the sign of the last factorisation), else None."""
-        m, n = self.m, self.n
+        m = self.m
         u = u.copy()
         stability = None
         for _it in range(self.max_iter):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from snapbench.design.chart import Chart, ChartError, default_dataset
-from snapbench.design.demonstrator import TABLE_S5, design_actuators, table_s5_orderings
+from snapbench.design.demonstrator import design_actuators, table_s5_orderings
 
 warnings.filterwarnings("ignore", module="felupe")
 CLI = [sys.executable, "-m", "snapbench.cli"]
