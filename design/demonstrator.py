@@ -76,7 +76,7 @@ def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
     qtop = float(Q.max())
     n = len(s_max)
     ladders = [(dq, q0, wide) for dq in (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)
-               for q0 in np.arange(0.1, max(qtop - 5 * gap_kpa * dq, 0.1) + 1e-9, 0.2)
+               for q0 in np.arange(0.1, max(qtop - (n - 1) * gap_kpa * dq, 0.1) + 1e-9, 0.2)
                for wide in (False, True)]
     for dq, q0, wide in ladders:
         step = gap_kpa * dq
