@@ -5,7 +5,8 @@ p_max) at 2, 4, 6 and 8 elements across the shell, each at two step sizes; the c
 next coarser mesh is the error estimate, and the default mesh is the coarsest whose next
 refinement changes p_max by less than 1 %. Then one whole cycle (both strokes, every snap) at
 the default mesh, with the compiled kernel and with felupe evaluating the same equations, in
-the same run: the ratio is the kernel's speed-up.
+the same run: the ratio is the kernel's speed-up. Between the two, one factorisation of the
+whole stiffness against the condensed one.
 
     ./dev bench bench_shell
 """
@@ -38,6 +39,7 @@ def main() -> None:
         print(f"| {nt} | {m.n} | {row[0]:.5f} | {change} | {row[1]:.1f} | {row[2]:.5f} | "
               f"{row[3]:.1f} |")
         prev = row[0]
+    factorisations(g)
     times = {}
     for backend in ("compiled", "felupe"):
         t0 = time.perf_counter()
@@ -50,6 +52,29 @@ def main() -> None:
               f"p_min/G {pmin}, closure error {c.closure_error:.1e}")
     print(f"\ncompiled kernel (condensed) against felupe, same path: "
           f"{times['felupe'] / times['compiled']:.1f}x faster")
+
+
+def factorisations(g: Geometry, repeat: int = 20) -> None:
+    """One sparse LU of the whole stiffness against the condensed one (cell centre nodes
+    eliminated), at the default mesh, best of ``repeat``."""
+    import numpy as np
+
+    from snapbench.design.shell import _factor
+
+    m = ShellModel(g, n_thick=DEFAULT_MESH)
+    x = np.zeros(m.n)
+    full, reduced = m.tangent(x, 0.0)[0], m.linearise(x, 0.0).K
+    best = {}
+    for name, K in (("whole", full), ("condensed", reduced)):
+        best[name] = min(_timed(_factor, K) for _ in range(repeat))
+    print(f"\nfactorisation at {DEFAULT_MESH} across: whole {full.shape[0]} dofs, condensed "
+          f"{reduced.shape[0]}: condensed {best['whole'] / best['condensed']:.1f}x faster")
+
+
+def _timed(f, *args) -> float:
+    t0 = time.perf_counter()
+    f(*args)
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":

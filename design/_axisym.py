@@ -220,6 +220,21 @@ def scatter(values, index, out):
             out[k] += values[i]
 
 
+def _pattern(cell_dofs, edge_dofs, n):
+    """CSR sparsity of the matrix that cell blocks (rows of ``cell_dofs``, -1 = not in it) and
+    cavity-edge blocks (``edge_dofs``) assemble into (n x n): (index of every block entry in
+    the CSR data, -1 where dropped; column indices; row pointers)."""
+    k, j = cell_dofs.shape[1], edge_dofs.shape[1]
+    rows = np.r_[np.repeat(cell_dofs, k, axis=1).ravel(), np.repeat(edge_dofs, j, axis=1).ravel()]
+    cols = np.r_[np.tile(cell_dofs, (1, k)).ravel(), np.tile(edge_dofs, (1, j)).ravel()]
+    keep = (rows >= 0) & (cols >= 0)
+    uniq, inv = np.unique((rows * n + cols)[keep], return_inverse=True)
+    index = np.full(rows.size, -1, dtype=np.int64)
+    index[keep] = inv
+    indptr = np.r_[0, np.cumsum(np.bincount(uniq // n, minlength=n))]
+    return index, (uniq % n).astype(np.int32), indptr.astype(np.int32)
+
+
 class Compiled:
     """The residual, tangent and cavity volume of a :class:`ShellModel` (neo-Hooke only),
     evaluated by the kernels above; the sparsity pattern and scatter maps are built once."""
@@ -250,24 +265,13 @@ class Compiled:
         nedge = self.path.size // 2
         epath = np.stack([self.path[0:-2:2], self.path[1:-1:2], self.path[2::2]], axis=1)
         pdof = (2 * epath[:, :, None] + np.arange(2)).reshape(nedge, 6)
-        rows = np.r_[np.repeat(free[edof], 18, axis=1).ravel(),
-                     np.repeat(free[pdof], 6, axis=1).ravel()]
-        cols = np.r_[np.tile(free[edof], (1, 18)).ravel(), np.tile(free[pdof], (1, 6)).ravel()]
-        keep = (rows >= 0) & (cols >= 0)
-        key = np.where(keep, rows * n + cols, -1)
-        uniq, inv = np.unique(key[keep], return_inverse=True)
-        self.k_index = np.full(key.size, -1, dtype=np.int64)
-        self.k_index[keep] = inv
-        self.nk = ncell * 324
-        self.vals = np.empty(key.size)
-        self.ke = self.vals[:self.nk].reshape(ncell, 18, 18)
-        self.hess = self.vals[self.nk:].reshape(nedge, 6, 6)
+        self.k_index, *self._pattern = _pattern(free[edof], free[pdof], n)
+        self.vals = np.empty(self.k_index.size)
+        self.ke = self.vals[:ncell * 324].reshape(ncell, 18, 18)
+        self.hess = self.vals[ncell * 324:].reshape(nedge, 6, 6)
         self.fe = np.empty((ncell, 18))
         self.grad = np.empty((self.path.size, 2))
-        self.data = np.empty(uniq.size)
-        r, c = uniq // n, uniq % n
-        indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=n))]
-        self._pattern = (c.astype(np.int32), indptr.astype(np.int32))
+        self.data = np.empty(self._pattern[0].size)
         self._sp = sp
         self.energy = 0.0
         # static condensation of the cells' centre nodes: the reduced system has the other
@@ -283,16 +287,8 @@ class Compiled:
         b_of[self.b_free] = np.arange(nb)
         b_of_full = np.where(free >= 0, b_of[np.maximum(free, 0)], -1)
         self.b_local = np.ascontiguousarray(b_of_full[edof[:, :16]])
-        pdof_b = b_of_full[pdof]
-        rows = np.r_[np.repeat(self.b_local, 16, axis=1).ravel(),
-                     np.repeat(pdof_b, 6, axis=1).ravel()]
-        cols = np.r_[np.tile(self.b_local, (1, 16)).ravel(), np.tile(pdof_b, (1, 6)).ravel()]
-        keep = (rows >= 0) & (cols >= 0)
-        key = np.where(keep, rows * nb + cols, -1)
-        uniq, inv = np.unique(key[keep], return_inverse=True)
-        self.kr_index = np.full(key.size, -1, dtype=np.int64)
-        self.kr_index[keep] = inv
-        self.vals_r = np.empty(key.size)
+        self.kr_index, *self._pattern_r = _pattern(self.b_local, b_of_full[pdof], nb)
+        self.vals_r = np.empty(self.kr_index.size)
         self.ke_r = self.vals_r[:ncell * 256].reshape(ncell, 16, 16)
         self.hess_r = self.vals_r[ncell * 256:].reshape(nedge, 6, 6)
         self.fe_r = np.empty((ncell, 16))
@@ -300,10 +296,10 @@ class Compiled:
         self.kcc_inv = np.empty((ncell, 2, 2))
         self.kcb = np.empty((ncell, 2, 16))
         self.fc = np.empty((ncell, 2))
-        r, c = uniq // nb, uniq % nb
-        self.diag_r = np.searchsorted(uniq, np.arange(nb) * (nb + 1))
-        indptr = np.r_[0, np.cumsum(np.bincount(r, minlength=nb))]
-        self._pattern_r = (c.astype(np.int32), indptr.astype(np.int32))
+        indices, indptr = self._pattern_r
+        # where each row's diagonal sits in the CSR data (the snaps add their inertia there)
+        keys = np.repeat(np.arange(nb), np.diff(indptr)) * nb + indices
+        self.diag_r = np.searchsorted(keys, np.arange(nb) * (nb + 1))
 
     def evaluate(self, u_full: np.ndarray, want_k: bool) -> float:
         """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
@@ -444,9 +440,6 @@ class Condensed:
         c.evaluate(u_full, True)
         c.cavity(u_full, True)
         g = c.load_vector()
-        self.R = c.internal_force() - p * g
-        if force is not None:
-            self.R += force
         zeros = np.zeros((ncell, 2))
         shift_c = zeros if shift is None else shift[c.cen_free]
         force_c = zeros if force is None else force[c.cen_free]
@@ -465,7 +458,6 @@ class Condensed:
         scatter(c.fe_r.ravel(), c.fe_r_index, r)
         self.r = r - p * g[b] + (0.0 if force is None else force[b])
         self.g = g[b]
-        self.g_full = g
         self.c = c
         self.kcc_inv, self.kcb, self.fc = c.kcc_inv.copy(), c.kcb.copy(), c.fc.copy()
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +78,8 @@ class Design:
     ts_mm: float
     values: dict  # every chart quantity at the design
     sensitivity: dict  # d p/dtheta (per degree) and d p/d(t_s/r_o), for p_max and p_min, over G
+    ro_mm: float = 10.0
+    g_kpa: float | None = None  # the material's G, where the design fixes it (S6.3)
 
 
 class Chart:
@@ -87,11 +89,14 @@ class Chart:
                  sigma_isochoric: float = 0.07):
         import matplotlib.tri as mtri
         from contourpy import contour_generator
+        from scipy.interpolate import RegularGridInterpolator
 
         ok = [p for p in points if p.get("status") == "ok"]
         if len(ok) < 6:
             raise ChartError(f"the study has {len(ok)} usable points: too few for a chart")
         self.points = ok
+        self.provenance: dict = {}
+        self.path: str | None = None
         th = np.array(sorted({p["theta_deg"] for p in ok}))
         ts = np.array(sorted({p["ts_over_ro"] for p in ok}))
         self.theta_axis, self.ts_axis = th, ts
@@ -103,7 +108,7 @@ class Chart:
         # (no snap found) are given the negative of the smallest hysteresis seen, so the
         # zero contour falls between them and their neighbours (the extrapolation)
         d = np.full((ts.size, th.size), np.nan)
-        known = np.zeros(d.shape, bool)
+        known = np.zeros(d.shape, bool)  # simulated, with hysteresis or with none
         flat = np.zeros(d.shape, bool)
         for p in ok:
             i = np.searchsorted(ts, p["ts_over_ro"])
@@ -118,19 +123,18 @@ class Chart:
         if pos.size == 0:
             raise ChartError("no point of the study has hysteresis (p_max > p_min)")
         d[flat] = -pos.min()
-        simulated = known
         # grid points that failed, are missing, or lack a p_min take their nearest known
         # neighbour's value: they say nothing about the boundary
-        if (~simulated).any():
+        if (~known).any():
             from scipy.interpolate import NearestNDInterpolator
 
-            ii, jj = np.nonzero(simulated)
-            near = NearestNDInterpolator(np.column_stack([ii, jj]), d[simulated])
-            mi, mj = np.nonzero(~simulated)
+            ii, jj = np.nonzero(known)
+            near = NearestNDInterpolator(np.column_stack([ii, jj]), d[known])
+            mi, mj = np.nonzero(~known)
             d[mi, mj] = near(np.column_stack([mi, mj]))
-        self.hyst = d
-        gx, gy = (th - self.lo[0]) / self.span[0], (ts - self.lo[1]) / self.span[1]
-        lines = contour_generator(gx, gy, self.hyst).lines(0.0)
+        gx, gy = self.normalise(th, ts)
+        self._hyst = RegularGridInterpolator((gy, gx), d, bounds_error=False, fill_value=None)
+        lines = contour_generator(gx, gy, d).lines(0.0)
         self.boundary = [np.asarray(ln) for ln in lines]
         # triangular mesh of the region, edges <= `edge` (equilateral-ish lattice)
         h = edge
@@ -184,12 +188,7 @@ class Chart:
     # --- geometry of the plane ------------------------------------------------------------
     def _hysteretic(self, uv: np.ndarray) -> np.ndarray:
         """p_max - p_min (bilinear on the grid, extrapolated) at normalised points."""
-        from scipy.interpolate import RegularGridInterpolator
-
-        gx = (self.theta_axis - self.lo[0]) / self.span[0]
-        gy = (self.ts_axis - self.lo[1]) / self.span[1]
-        f = RegularGridInterpolator((gy, gx), self.hyst, bounds_error=False, fill_value=None)
-        return f(np.column_stack([uv[:, 1], uv[:, 0]]))
+        return self._hyst(np.column_stack([uv[:, 1], uv[:, 0]]))
 
     def normalise(self, theta_deg, ts_over_ro):
         return ((np.asarray(theta_deg, float) - self.lo[0]) / self.span[0],
@@ -265,7 +264,7 @@ class Chart:
                 sens[f"d{k}_dts_over_ro"] = float(
                     (self.value(k, theta_deg, ts_over_ro + e_s)
                      - self.value(k, theta_deg, ts_over_ro - e_s)) / (2 * e_s))
-        return Design(theta_deg, ts_over_ro, ts_over_ro * ro_mm, vals, sens)
+        return Design(theta_deg, ts_over_ro, ts_over_ro * ro_mm, vals, sens, ro_mm)
 
     def invert(self, p_max_over_g: float, p_min_over_g: float, ro_mm: float = 10.0):
         """All geometries with these normalised thresholds (S6.2). ChartError, with the
@@ -277,7 +276,7 @@ class Chart:
         return designs
 
     def invert_four(self, p_max_kpa: float, p_min_kpa: float, dv_max_ul: float,
-                    dv_min_ul: float) -> list[dict]:
+                    dv_min_ul: float) -> list[Design]:
         """S6.3: geometry, G and r_o for target isobaric thresholds (kPa) and isochoric
         volumes (µL): the p_min/p_max contour crossed with the dV_min/dV_max one; G and r_o
         then follow from p_max/G and dV_max/r_o^3 at each crossing."""
@@ -289,9 +288,7 @@ class Chart:
         for t, r in self.intersections("p_ratio", pr, "dv_ratio", vr):
             g = p_max_kpa / float(self.value("p_max", t, r))
             ro = (dv_max_ul / float(self.value("dv", t, r))) ** (1 / 3)
-            d = self.design(t, r, ro)
-            out.append({"theta_deg": t, "ts_over_ro": r, "ts_mm": r * ro, "g_kpa": g,
-                        "ro_mm": ro, "values": d.values, "sensitivity": d.sensitivity})
+            out.append(replace(self.design(t, r, ro), g_kpa=g))
         if not out:
             rg = self.ranges()
             raise ChartError(

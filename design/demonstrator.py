@@ -52,8 +52,7 @@ def allowed(chart, g_kpa: float, *, stroke_min: float = 0.35, dtheta_max: float 
     ok = (np.isfinite(pmax) & np.isfinite(pmin) & (pmin > 0) & (pmax > pmin)
           & (np.abs(d_theta) < dtheta_max) & (np.abs(d_ts) < dts_max)
           & (dy >= stroke_min) & (pmax * g_kpa <= supply_kpa))
-    return {"theta": T[ok], "ts": S[ok], "p_max": pmax[ok] * g_kpa, "p_min": pmin[ok] * g_kpa,
-            "n_raster": int(np.isfinite(pmax).sum())}
+    return {"theta": T[ok], "ts": S[ok], "p_max": pmax[ok] * g_kpa, "p_min": pmin[ok] * g_kpa}
 
 
 def _gap(a: float, gap_kpa: float, margin: float) -> float:

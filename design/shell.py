@@ -119,7 +119,6 @@ class ShellModel:
         top = axis & (np.abs(rz[:, 1] - m.landmarks["zct"]) < tol)
         self.apex = int(np.flatnonzero(top)[0])
         self.n = self.dof1.size
-        self.njac = 0
         self._fem = fem
         if backend == "auto":
             backend = "compiled" if material.model == "neo-hooke" else "felupe"
@@ -196,7 +195,6 @@ class ShellModel:
         """The Newton system at (x, p) with ``force`` added to the residual and ``shift`` to
         the stiffness's diagonal (free dofs): condensed (cell centre nodes eliminated) for the
         compiled backend, whole for felupe's."""
-        self.njac += 1
         if self.backend == "compiled":
             return Condensed(self._c, self._put(x), p, shift, force)
         return _Whole(self, x, p, shift, force)
@@ -230,11 +228,9 @@ class _Whole:
     sign_c = 1
 
     def __init__(self, model, x, p, shift, force):
-        self.R = model.residual(x, p) + (0.0 if force is None else force)
+        self.r = model.residual(x, p) + (0.0 if force is None else force)
         K, _, self.g = model.tangent(x, p)
         self.K = K if shift is None else K + sp.diags(shift)
-        self.r = self.R
-        self.b = slice(None)
 
     def full(self, du, with_residual=True):
         return du
@@ -365,9 +361,9 @@ class _Tracer:
         """Follow the path from s along tan (from :meth:`tangent`) until stop(state, tangent)
         is true or the volume turns. Returns the state, its tangent and the event: None
         (stopped), "turn" (the state returned is the first past the turning point) or "stuck"
-        (no step from the state returned converges, down to a step of 1e-7). Where the stability at
-        fixed volume changes while the volume goes on (a bifurcation, which this path passes
-        through on whichever branch the corrector finds) the state is noted in
+        (no step from the state returned converges, down to a step of 1e-7). Where the
+        stability at fixed volume changes while the volume goes on (a bifurcation, which this
+        path passes through on whichever branch the corrector finds) the state is noted in
         :attr:`bifurcations`."""
         m, n, w = self.m, self.n, self.w
         last = sign = self.sign

@@ -323,6 +323,7 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
     from snapbench.design.study import DEFAULT_GRID, StudyError, grid_points, \
         import_simulations, run_study, write_dataset
 
+    command = "snapbench design study " + " ".join(sys.argv[3:])
     if imports:
         if not out:
             raise BadInput("--import needs --out: the dataset file to write")
@@ -332,8 +333,7 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
         for x in imports:
             files += sorted(Path(x).glob("*.json")) if os.path.isdir(x) else [Path(x)]
         results = import_simulations(files)
-        write_dataset(results, out, {"command": "snapbench design study " + " ".join(sys.argv[3:]),
-                                     "model": "imported", "snapbench": version,
+        write_dataset(results, out, {"command": command, "model": "imported", "snapbench": version,
                                      "files": [str(f) for f in files]})
         failed = [r for r in results if r["status"] != "ok"]
         click.echo(f"{len(results)} files, {len(failed)} not usable -> {out}")
@@ -354,7 +354,7 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
                                                "data", f"study-mesh{mesh}.json"))
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     write_dataset(results, out, {
-        "command": "snapbench design study " + " ".join(sys.argv[3:]),
+        "command": command,
         "grid": {"theta_deg": theta, "ts_over_ro": ts}, "mesh": mesh, "model": MODEL_VERSION,
         "snapbench": version, "python": platform.python_version(),
         "geometry": "docs/shell-model.md (Table S1, ours)",
@@ -416,6 +416,8 @@ def design_chart(out, quantities, g_text, study):
 def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, as_json, study):
     """Geometries with target thresholds: every contour intersection (S6.2), or with target
     isochoric volumes also G and r_o (S6.3). Unreachable targets exit 2 with the range."""
+    from dataclasses import asdict, replace
+
     from snapbench.analysis.importers import VOLUME_UNITS
     from snapbench.design.chart import ChartError
 
@@ -438,18 +440,17 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
                 raise BadInput("give --g (S6.2) or --dvmax and --dvmin (S6.3)")
             g_kpa = _pressure_kpa(g_text, "--g")
             ro = _length_mm(ro_text, "--ro")
-            designs = [{"theta_deg": d.theta_deg, "ts_over_ro": d.ts_over_ro, "ts_mm": d.ts_mm,
-                        "values": d.values, "sensitivity": d.sensitivity}
+            designs = [replace(d, g_kpa=g_kpa)
                        for d in chart.invert(pmax / g_kpa, pmin / g_kpa, ro)]
     except ChartError as e:
         raise BadInput(str(e)) from None
+    designs = [asdict(d) for d in designs]
     if as_json:
         click.echo(json.dumps({"designs": designs}))
         return
     for i, d in enumerate(designs, 1):
-        extra = f", G {d['g_kpa']:.4g} kPa, r_o {d['ro_mm']:.4g} mm" if four else ""
         click.echo(f"design {i}: theta_s {d['theta_deg']:.2f} deg, t_s/r_o {d['ts_over_ro']:.4f} "
-                   f"(t_s {d['ts_mm']:.3f} mm){extra}")
+                   f"(t_s {d['ts_mm']:.3f} mm), G {d['g_kpa']:.4g} kPa, r_o {d['ro_mm']:.4g} mm")
         sens = d["sensitivity"]
         click.echo(f"  dp_max/dtheta {sens.get('dp_max_dtheta_per_deg', float('nan')):+.5f} G/deg, "
                    f"dp_max/d(t_s/r_o) {sens.get('dp_max_dts_over_ro', float('nan')):+.4f} G; "

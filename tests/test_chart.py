@@ -109,9 +109,9 @@ def test_four_target_design_recovers_g_and_ro(chart):
     v = {k: float(chart.value(k, t, s)) for k in ("p_max", "p_min", "dv", "dv_min")}
     designs = chart.invert_four(v["p_max"] * g, v["p_min"] * g, v["dv"] * ro ** 3,
                                 v["dv_min"] * ro ** 3)
-    best = min(designs, key=lambda d: abs(d["theta_deg"] - t) + 100 * abs(d["ts_over_ro"] - s))
-    assert best["g_kpa"] == pytest.approx(g, rel=0.03)
-    assert best["ro_mm"] == pytest.approx(ro, rel=0.03)
+    best = min(designs, key=lambda d: abs(d.theta_deg - t) + 100 * abs(d.ts_over_ro - s))
+    assert best.g_kpa == pytest.approx(g, rel=0.03)
+    assert best.ro_mm == pytest.approx(ro, rel=0.03)
 
 
 def test_table_s5_geometries_keep_the_p_max_order(chart):
