@@ -3,7 +3,9 @@
 Mesh study at (46 deg, t_s/r_o 0.144), elements 3x as long as thick: p_max/G (inflation to
 p_max) at 2, 4, 6 and 8 elements across the shell, each at two step sizes; the change from the
 next coarser mesh is the error estimate, and the default mesh is the coarsest whose next
-refinement changes p_max by less than 1 %. Then one whole cycle (both strokes, every snap) at
+refinement changes p_max by less than 1 %. The same meshes through whole cycles show what the
+deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
+p_min is"). Then one whole cycle (both strokes, every snap) at
 the default mesh, with the compiled kernel and with felupe evaluating the same equations, in
 the same run: the ratio is the kernel's speed-up. Between the two, one factorisation of the
 whole stiffness against the condensed one.
@@ -39,6 +41,7 @@ def main() -> None:
         print(f"| {nt} | {m.n} | {row[0]:.5f} | {change} | {row[1]:.1f} | {row[2]:.5f} | "
               f"{row[3]:.1f} |")
         prev = row[0]
+    cycle_mesh_study(g)
     factorisations(g)
     times = {}
     for backend in ("compiled", "felupe"):
@@ -52,6 +55,24 @@ def main() -> None:
               f"p_min/G {pmin}, closure error {c.closure_error:.1e}")
     print(f"\ncompiled kernel (condensed) against felupe, same path: "
           f"{times['felupe'] / times['compiled']:.1f}x faster")
+
+
+def cycle_mesh_study(g: Geometry) -> None:
+    """Whole cycles at 4, 6 and 8 across: every threshold, not p_max alone."""
+    def f(x):
+        return "none" if x is None else f"{x:.4f}"
+
+    print("\n| elements across t_s | p_max/G | p_min/G | V_max/r_o^3 (▶) | V_min/r_o^3 (◀) | "
+          "bifurcations | seconds |")
+    print("|---|---|---|---|---|---|---|")
+    for nt in (4, 6, 8):
+        t0 = time.perf_counter()
+        c = simulate(ShellModel(g, n_thick=nt))
+        r = thresholds(c)
+        nb = sum("bifurcation" in n for n in c.notes)
+        print(f"| {nt} | {f(r['p_max_over_g'])} | {f(r['p_min_over_g'])} | "
+              f"{f(r['v_max_over_ro3'])} | {f(r['v_min_over_ro3'])} | {nb} | "
+              f"{time.perf_counter() - t0:.0f} |", flush=True)
 
 
 def factorisations(g: Geometry, repeat: int = 20) -> None:

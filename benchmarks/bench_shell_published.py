@@ -2,7 +2,8 @@
 
 Whole cycles at the four published geometries at the default mesh (that of `design simulate`),
 on a pool of 2 processes; prints our value, the published one and whether it is
-within the issue's tolerance (p_max/G 10 %, p_min/G 0.005).
+within the issue's tolerance (p_max/G 10 %, p_min/G 0.005), and draws the four PV curves to
+docs/figures/pv-published.png.
 
     ./dev bench bench_shell_published
 """
@@ -29,7 +30,8 @@ def one(point):
     th, ts, _, _ = point
     t0 = time.perf_counter()
     c = simulate(ShellModel(Geometry(th, ts * 10)))
-    return thresholds(c), c.closure_error, time.perf_counter() - t0
+    strokes = {k: (d["v"] / 1000.0, d["p"]) for k, d in (("infl", c.infl), ("defl", c.defl))}
+    return thresholds(c), c.closure_error, time.perf_counter() - t0, strokes
 
 
 def main() -> None:
@@ -38,7 +40,7 @@ def main() -> None:
     print("| geometry | p_max/G | published | error | within 10 % | p_min/G | published | "
           "difference | within 0.005 | closure | seconds |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for (th, ts, pmax, pmin), (r, closure, s) in zip(PUBLISHED, results):
+    for (th, ts, pmax, pmin), (r, closure, s, _) in zip(PUBLISHED, results):
         e = (r["p_max_over_g"] - pmax) / pmax
         if r["p_min_over_g"] is None:
             pm, d, ok = "none", "—", "no"
@@ -49,7 +51,37 @@ def main() -> None:
         print(f"| ({th}°, {ts}) | {r['p_max_over_g']:.4f} | {pmax} | {e * 100:+.1f} % | "
               f"{'yes' if abs(e) <= 0.10 else 'no'} | {pm} | {pmin} | {d} | {ok} | "
               f"{closure:.1e} | {s:.0f} |")
+    figure(results)
     grid_checks()
+
+
+def figure(results) -> None:
+    """p/G against V/r_o^3 (r_o = 10 mm, G = 1), inflation solid, deflation dashed, with the
+    published thresholds as dotted lines."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 4, figsize=(16, 3.8), sharey=False)
+    for ax, (th, ts, pmax, pmin), (r, _, _, strokes) in zip(axs, PUBLISHED, results):
+        ax.plot(*strokes["infl"], "C0-", lw=1.2, label="inflation")
+        ax.plot(*strokes["defl"], "C1--", lw=1.2, label="deflation")
+        for y, c in ((pmax, "C0"), (pmin, "C1")):
+            ax.axhline(y, color=c, ls=":", lw=1)
+        if r["p_min_over_g"] is not None:
+            ax.plot(r["v_pmin_over_ro3"], r["p_min_over_g"], "v", color="C1")
+        ax.plot(r["v_pmax_over_ro3"], r["p_max_over_g"], "^", color="C0")
+        ax.set_title(f"θ_s {th}°, t_s/r_o {ts}")
+        ax.set_xlabel("V / r_o³")
+    axs[0].set_ylabel("p / G")
+    axs[0].legend(loc="upper left", fontsize=8, title="dotted: published", title_fontsize=8)
+    fig.tight_layout()
+    out = Path(__file__).resolve().parents[1] / "docs" / "figures" / "pv-published.png"
+    fig.savefig(out, dpi=110)
+    print(f"\n{out.relative_to(out.parents[2])}")
 
 
 def grid_checks() -> None:
@@ -82,8 +114,11 @@ def grid_check(path) -> None:
            for p in ok if p["p_min_over_g"] is not None]
     agree = sum((x > 7.1) == b for x, b in pts)
     best = max((sum((x > c) == b for x, b in pts), c) for c in [2 + 0.05 * k for k in range(400)])
+    e = (best[1] - 7.1) / 7.1
     print(f"  bistability: p_min < 0 exactly where theta^2 r_o/t_s > 7.1 at {agree} of "
-          f"{len(pts)} points; the best single threshold, {best[1]:.2f}, separates {best[0]}")
+          f"{len(pts)} points; our boundary, the best single threshold, is {best[1]:.2f} "
+          f"({e * 100:+.0f} %; within 10 %: {'yes' if abs(e) <= 0.10 else 'no'}), separating "
+          f"{best[0]}")
     s_max, s_min = table_s5_orderings(Chart.load(path))
     print(f"  Table S5 geometries: s_max {' '.join(s_max)} (paper G4 A4 D4 B4 C5 D5), "
           f"s_min {' '.join(s_min)} (paper D4 G4 A4 B4 C5 D5)")

@@ -60,49 +60,74 @@ def _gap(a: float, gap_kpa: float, margin: float) -> float:
 
 
 def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
-          margin: float = 0.10) -> list[int]:
+          margin: float = 0.10, q_bin: float = 0.1, budget: int = 200_000) -> list[int]:
     """Indices into ``cand`` for the notes of s_max (in that order): p_max ascending along
     s_max and p_min ascending along s_min, neighbours apart by the gap and the margin.
 
-    The p_min of each note is aimed at a ladder of levels q0 + rank * dq (its rank in s_min);
-    along s_max each note then takes the lowest p_max that keeps the order with a candidate
-    near its level. The ladders are tried from the tightest up; the first that fits wins.
+    Depth-first over the notes in s_max order. For each note the candidates are grouped by
+    p_min in bins of ``q_bin`` kPa; from each bin that the notes placed so far allow, the one
+    with the lowest p_max above the last note's (plus its gap) is tried, since a lower p_max
+    leaves the later notes the most room. So the search is exhaustive up to the binning of
+    p_min: when it finds nothing, no placement exists (to within q_bin).
     """
     rank = {x: i for i, x in enumerate(s_min)}
-    P, Q = cand["p_max"], cand["p_min"]
-    order = np.argsort(P, kind="stable")
-    P, Q = P[order], Q[order]
-    qtop = float(Q.max())
+    P, Q = np.asarray(cand["p_max"], float), np.asarray(cand["p_min"], float)
     n = len(s_max)
-    ladders = [(dq, q0, wide) for dq in (1.0, 1.25, 1.5, 1.75, 2.0, 2.5, 3.0)
-               for q0 in np.arange(0.1, max(qtop - (n - 1) * gap_kpa * dq, 0.1) + 1e-9, 0.2)
-               for wide in (False, True)]
-    for dq, q0, wide in ladders:
-        step = gap_kpa * dq
-        levels = [q0 + k * step for k in range(n)]
-        # a band that keeps neighbours their gap apart, or a wider one (a quarter of the
-        # step) that the final check may still accept
-        bands = [0.25 * step if wide else 0.5 * (step - _gap(q, gap_kpa, margin))
-                 for q in levels]
-        if min(bands) <= 0:
-            continue
-        chosen: list[int] = []
-        last = None
-        for note in s_max:
-            q, band = levels[rank[note]], bands[rank[note]]
-            lo = 0 if last is None else np.searchsorted(P, last + _gap(last, gap_kpa, margin))
-            hit = np.flatnonzero(np.abs(Q[lo:] - q) <= band)
-            if hit.size == 0:
-                break
-            i = lo + int(hit[0])
-            chosen.append(i)
-            last = P[i]
-        if len(chosen) == n and _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa, margin):
-            return [int(order[i]) for i in chosen]
-    raise DemonstratorError(
-        f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa and {margin:.0%} "
-        f"apart inside the allowed region ({P.size} candidate geometries, p_min up to "
-        f"{qtop:.1f} kPa)")
+    # candidates sorted by p_min bin, then p_max: the first of a bin that passes a mask is
+    # the bin's lowest p_max
+    order = np.lexsort((P, np.floor(Q / q_bin)))
+    P, Q = P[order], Q[order]
+    key = np.floor(Q / q_bin).astype(int)
+    room = np.maximum(gap_kpa, margin * Q)  # each candidate's gap to the next p_min up
+    chosen: list[int] = []
+    visited = [0]
+    failed: dict = {}  # remaining notes' p_min bounds -> the lowest p_max floor that failed
+
+    def bounds(r):
+        """The p_min interval the notes placed so far leave a note of s_min rank r."""
+        lo, hi = -np.inf, np.inf
+        for j, i in enumerate(chosen):
+            if rank[s_max[j]] < r:
+                lo = max(lo, Q[i] + room[i])
+            else:
+                hi = min(hi, Q[i])  # the note's p_min + its gap must stay below
+        return lo, hi
+
+    def fits(lo, hi, p_floor):
+        return (P >= p_floor - 1e-9) & (Q >= lo - 1e-9) & (Q + room <= hi + 1e-9)
+
+    def dfs(k: int, p_floor: float) -> bool:
+        if k == n:
+            return True
+        rest = tuple(bounds(rank[x]) for x in s_max[k:])
+        # the future depends only on the floor and these bounds: a failed state with a lower
+        # floor and the same bounds proves this one fails too
+        if failed.get(rest, np.inf) <= p_floor:
+            return False
+        visited[0] += 1
+        if visited[0] > budget:
+            raise DemonstratorError(f"the placement search gave up after {budget} partial "
+                                    f"placements; try a larger --gap or fewer constraints")
+        masks = [fits(lo, hi, p_floor) for lo, hi in rest]
+        if all(m.any() for m in masks):
+            hit = np.flatnonzero(masks[0])
+            _, first = np.unique(key[hit], return_index=True)
+            for i in hit[first]:
+                chosen.append(int(i))
+                if dfs(k + 1, P[i] + _gap(P[i], gap_kpa, margin)):
+                    return True
+                chosen.pop()
+        failed[rest] = min(failed.get(rest, np.inf), p_floor)
+        return False
+
+    if not dfs(0, -np.inf):
+        raise DemonstratorError(
+            f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa and "
+            f"{margin:.0%} apart inside the allowed region ({P.size} candidate geometries, "
+            f"p_min {Q.min():.1f} to {Q.max():.1f} kPa, p_max {P.min():.1f} to {P.max():.1f} "
+            f"kPa)")
+    assert _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa, margin)
+    return [int(order[i]) for i in chosen]
 
 
 def _ordered(q, ranks, gap_kpa, margin) -> bool:

@@ -26,7 +26,7 @@ import scipy.sparse.linalg as spla
 from ._axisym import Compiled, Condensed, parity
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
-MODEL_VERSION = "shell-2"  # bump when a change alters results (the study cache keys on it)
+MODEL_VERSION = "shell-3"  # bump when a change alters results (the study cache keys on it)
 
 
 class SolverError(RuntimeError):
@@ -514,9 +514,9 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     isochoric snap: ▶ on inflation, ◀ on deflation) the stroke leaves the branch the way the
     experiment does: the volume moves on by 0.02 r_o^3 while the shell, given a small mass and
     damping, moves dynamically until it rests on another branch (:meth:`_Tracer.snap`); the
-    stroke goes on from there. Inflation stops where the pressure is back above its maximum
-    after the first snap, at the next turning point, or 1 r_o^3 past the snap (3 r_o^3
-    without one); deflation at zero
+    stroke goes on from there. Inflation goes on through every snap to 5 % past the volume
+    where the everted branch is back at p_max (S4.5), at most 4 r_o^3 past the first snap
+    (3 r_o^3 without one); deflation at zero
     added volume, where the pressure and volume left are the closure error. Bifurcations, where
     the stability at fixed volume changes without a turn (read off the sign of the factorised
     Jacobian), are passed through and listed in the notes. ``until="pmax"`` stops inflation
@@ -541,15 +541,14 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     snaps = {"infl": [], "defl": []}  # volumes (added) where each stroke's snaps started
     jumps = {"infl": [], "defl": []}  # the apex travel in each (mm)
 
-    def stroke(s, direction, stop, name, last_snap=False):
-        """Trace a stroke from s, snapping at every turning point in volume (with
-        ``last_snap``, ending at the second one instead), and snapping the same way where the
-        path cannot be continued (at most three times a stroke)."""
+    def stroke(s, direction, stop, name):
+        """Trace a stroke from s, snapping at every turning point in volume, and snapping the
+        same way where the path cannot be continued (at most three times a stroke)."""
         stuck = 0
         while True:
             tan = T.tangent(s, direction)
             s, tan, event = T.segment(s, tan, stop, max_steps, rec(name))
-            if event is None or (last_snap and snaps[name]):
+            if event is None:
                 return s
             if event == "stuck":
                 stuck += 1
@@ -572,16 +571,18 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         if until == "pmax":
             return st.p < 0.95 * peak[0] or bool(snaps["infl"])
         if snaps["infl"]:
-            # past the snap until the pressure is back above p_max (where the isobaric snap of
-            # a pressure-controlled inflation lands: its stroke and volume jump) or 1 r_o^3 on
-            return st.v >= v0 + snaps["infl"][-1] + ro3 or st.p >= 1.01 * peak[0]
+            # on through the folds to where the everted branch is back at p_max (where the
+            # isobaric snap of a pressure-controlled inflation lands), then 5 % further in
+            # volume, as S4.5 does: deflation then starts on the everted branch, and p_min is
+            # its minimum (an earlier stop leaves deflation on the folds between the branches)
+            if landing[0] is None and st.p >= peak[0]:
+                landing[0] = st.v
+            return ((landing[0] is not None and st.v >= v0 + 1.05 * (landing[0] - v0))
+                    or st.v >= v0 + snaps["infl"][0] + 4 * ro3)
         return st.v >= v0 + 3.0 * ro3
 
-    # inflation ends at a second turning point: the everted branch has been reached, and the
-    # folds beyond it cost snaps that no threshold needs
-    # inflation ends at a second turning point: the everted branch has been reached, and the
-    # folds beyond it cost snaps that no threshold needs
-    s = stroke(_State(x, 0.0, v0), +1.0, stop_inflation, "infl", last_snap=True)
+    landing = [None]
+    s = stroke(_State(x, 0.0, v0), +1.0, stop_inflation, "infl")
     closure = float("nan")
     if until == "cycle" and not snaps["infl"]:
         # no instability: volume-controlled deflation retraces the same equilibria
@@ -626,18 +627,35 @@ def _extremum(v, p, kind, floor):
     neighbours: (index, v, p), or None. The traced path is an equilibrium to 1e-8, so any
     extremum is a real one; the floor only skips the start of a stroke."""
     q = kind * np.asarray(p)
-    for i in range(1, q.size - 1):
-        if q[i] >= q[i - 1] and q[i] > q[i + 1] and q[i] - q[0] > floor:
-            x0, x1, x2 = v[i - 1], v[i], v[i + 1]
-            y0, y1, y2 = q[i - 1], q[i], q[i + 1]
-            den = (x0 - x1) * (x0 - x2) * (x1 - x2)
-            A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
-            B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
-            if A < 0:
-                xa = min(max(-B / (2 * A), min(x0, x2)), max(x0, x2))
-                return i, xa, kind * _parabola(x0, x1, x2, y0, y1, y2, xa)
-            return i, x1, kind * y1
+    for i in _peaks(q):
+        if q[i] - q[0] > floor:
+            return _refined(v, q, i, kind)
     return None
+
+
+def _lowest_minimum(v, p, v_end):
+    """The lowest local minimum of p along a deflation stroke before it reaches volume
+    ``v_end`` (where its snap back to the inflation branch starts; None: the whole stroke),
+    refined like :func:`_extremum`: (index, v, p), or None."""
+    q = -np.asarray(p)
+    found = [_refined(v, q, i, -1) for i in _peaks(q) if v_end is None or v[i] > v_end]
+    return min(found, key=lambda r: r[2]) if found else None
+
+
+def _peaks(q):
+    return [i for i in range(1, q.size - 1) if q[i] >= q[i - 1] and q[i] > q[i + 1]]
+
+
+def _refined(v, q, i, kind):
+    x0, x1, x2 = v[i - 1], v[i], v[i + 1]
+    y0, y1, y2 = q[i - 1], q[i], q[i + 1]
+    den = (x0 - x1) * (x0 - x2) * (x1 - x2)
+    A = (x2 * (y1 - y0) + x1 * (y0 - y2) + x0 * (y2 - y1)) / den
+    B = (x2 * x2 * (y0 - y1) + x1 * x1 * (y2 - y0) + x0 * x0 * (y1 - y2)) / den
+    if A < 0:
+        xa = min(max(-B / (2 * A), min(x0, x2)), max(x0, x2))
+        return i, xa, kind * _parabola(x0, x1, x2, y0, y1, y2, xa)
+    return i, x1, kind * y1
 
 
 def _parabola(x0, x1, x2, y0, y1, y2, x):
@@ -660,7 +678,9 @@ def thresholds(c: Curve) -> dict:
     """Normalised thresholds of a simulated cycle (None where the curve lacks them).
 
     Isobaric (S5.1, under pressure control): p_max is the first pressure maximum on
-    inflation, p_min the first minimum on deflation. Their snaps (ΔV, Δy, released energy ΔU =
+    inflation; p_min is the lowest pressure minimum of deflation before its snap back to the
+    inflation branch (◀): a pressure-controlled deflation snaps at each fold of the everted
+    branch and keeps an extended state down to there. Their snaps (ΔV, Δy, released energy ΔU =
     p ΔV - change of internal energy) run from there to where the other branch first reaches
     the same pressure: the everted branch after the isochoric snap for p_max, the inflation
     branch for p_min. Isochoric: the turning points in volume where the simulated snaps
@@ -706,7 +726,7 @@ def thresholds(c: Curve) -> dict:
                 out["dv_pmax_over_ro3"] = dv / ro3
                 out["stroke_pmax_over_ro"] = (interp(fi["y"], j, f) - yx) / ro
                 out["du_pmax_over_g_ro3"] = (px * dv - (interp(fi["u"], j, f) - ux)) / (G * ro3)
-    down = _extremum(fd["v"], fd["p"], -1, floor) if fd["p"].size > 2 else None
+    down = _lowest_minimum(fd["v"], fd["p"], c.v_snap_defl) if fd["p"].size > 2 else None
     if down is not None:
         i, vx, px = down
         out["p_min_over_g"], out["v_pmin_over_ro3"] = px / G, vx / ro3

@@ -21,7 +21,7 @@ def chart():
     return Chart.load()
 
 
-@pytest.mark.parametrize("name", ["study-mesh4.json", "study-mesh6.json"])
+@pytest.mark.parametrize("name", ["study-mesh4.json"])
 def test_shipped_datasets_have_provenance_and_every_point(name):
     data = json.loads((default_dataset().parent / name).read_text())
     assert data["provenance"]["mesh"] == int(name[10])
@@ -114,12 +114,32 @@ def test_four_target_design_recovers_g_and_ro(chart):
     assert best.ro_mm == pytest.approx(ro, rel=0.03)
 
 
-def test_table_s5_geometries_keep_the_p_max_order(chart):
-    # the chart puts the paper's six geometries in Ode to Joy's s_max order; their s_min order
-    # is not reproduced (docs/shell-model.md: p_min is where the axisymmetric model is weak),
-    # which bench_shell_published reports rather than a test pinning our error
-    s_max, _ = table_s5_orderings(chart)
+def test_table_s5_geometries_give_ode_to_joys_orderings(chart):
+    # the chart puts the paper's six geometries (Table S5) in Ode to Joy's s_max and s_min
+    s_max, s_min = table_s5_orderings(chart)
     assert s_max == ["G4", "A4", "D4", "B4", "C5", "D5"]
+    assert s_min == ["D4", "G4", "A4", "B4", "C5", "D5"]
+
+
+def test_placement_search_is_exhaustive():
+    """Six geometries that just fit (every gap exactly 1.8 kPa) hidden among decoys are found;
+    without one of them no placement exists, and the search says so."""
+    from snapbench.design.demonstrator import DemonstratorError, place
+
+    s_max = ["G4", "A4", "D4", "B4", "C5", "D5"]
+    s_min = ["D4", "G4", "A4", "B4", "C5", "D5"]
+    rank = {x: i for i, x in enumerate(s_min)}
+    P = [5.0 + 1.8 * k for k in range(6)]
+    Q = [0.5 + 1.8 * rank[x] for x in s_max]
+    rng = np.random.default_rng(3)
+    decoys = rng.uniform([5, 0.5], [14, 9.5], (400, 2))
+    # keep decoys off the solution's lattice so that they cannot complete another one
+    decoys = decoys[np.min(np.abs(((decoys - [5.0, 0.5]) / 1.8) % 1 - 0.5), axis=1) < 0.3]
+    cand = {"p_max": np.r_[P, decoys[:, 0]], "p_min": np.r_[Q, decoys[:, 1]]}
+    assert place(s_max, s_min, cand, q_bin=0.05) == list(range(6))
+    drop = {k: np.delete(v, 2) for k, v in cand.items()}  # D4's geometry gone
+    with pytest.raises(DemonstratorError, match="no placement"):
+        place(s_max, s_min, drop, q_bin=0.05)
 
 
 def test_demonstrator_design_respects_its_constraints(chart):

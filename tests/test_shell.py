@@ -145,6 +145,35 @@ def test_the_cycle_snaps_twice_and_closes(cycle):
     assert cycle.infl["p"][i] == pytest.approx(r["p_max_over_g"], rel=0.01)
 
 
+def test_inflation_reaches_the_everted_branch(cycle):
+    # S4.5: inflation goes on until the everted branch is back at p_max, and 5 % further in
+    # volume, so deflation starts on the everted branch
+    r = thresholds(cycle)
+    v_land = r["v_pmax_over_ro3"] + r["dv_pmax_over_ro3"]
+    assert cycle.infl["p"][-1] > r["p_max_over_g"]
+    assert cycle.infl["v"][-1] / 1000.0 == pytest.approx(1.05 * v_land, abs=0.06)
+    # p_min is on the everted side, beyond the inflation snap's volume
+    assert r["v_pmin_over_ro3"] > r["v_max_over_ro3"]
+
+
+def test_p_min_is_the_lowest_minimum_before_the_snap_back():
+    """A fold on the everted branch is a small snap of a pressure-controlled deflation, which
+    stays extended: p_min is the deeper minimum below it, not the fold's."""
+    from snapbench.design.shell import Curve
+
+    v = np.linspace(0.0, 2.0, 81)
+    p_in = np.where(v < 0.8, np.sin(v / 0.8 * np.pi / 2), 0.3 + 0.6 * (v - 0.8) ** 2)
+    vd = v[::-1]
+    everted = 0.35 + 0.5 * (vd - 1.0) ** 2 - 0.12 * np.exp(-((vd - 1.6) / 0.05) ** 2)
+    p_out = np.where(vd > 0.5, everted, np.sin(vd / 0.8 * np.pi / 2))
+    z = np.zeros_like(v)
+    c = Curve(Geometry(46, 0.144, ro_mm=1.0, ri_mm=0.2), Material(), {"p": p_in, "v": v, "y": v, "u": z},
+              {"p": p_out, "v": vd, "y": vd, "u": z}, 1.0, 0.8, 0.5, 0.0, 0.0, 0, 0)
+    r = thresholds(c)
+    assert r["p_min_over_g"] == pytest.approx(0.35, abs=1e-3)
+    assert r["v_pmin_over_ro3"] == pytest.approx(1.0, abs=0.02)
+
+
 def test_no_silent_jump_to_another_branch(cycle):
     """Below the deflation snap, deflation lands back on the inflation branch: the same
     pressure at the same volume (a wrong branch would differ)."""
