@@ -107,7 +107,7 @@ def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
         visited[0] += 1
         if visited[0] > budget:
             raise DemonstratorError(f"the placement search gave up after {budget} partial "
-                                    f"placements; try a larger --gap or fewer constraints")
+                                    f"placements without an answer either way")
         masks = [fits(lo, hi, p_floor) for lo, hi in rest]
         if all(m.any() for m in masks):
             hit = np.flatnonzero(masks[0])

@@ -643,10 +643,12 @@ def _lowest_minimum(v, p, v_end):
 
 
 def _peaks(q):
+    """Indices of the interior local maxima of q (the first of a flat top)."""
     return [i for i in range(1, q.size - 1) if q[i] >= q[i - 1] and q[i] > q[i + 1]]
 
 
 def _refined(v, q, i, kind):
+    """(i, v, p) of the peak of the parabola through rows i - 1, i, i + 1 (q = kind * p)."""
     x0, x1, x2 = v[i - 1], v[i], v[i + 1]
     y0, y1, y2 = q[i - 1], q[i], q[i + 1]
     den = (x0 - x1) * (x0 - x2) * (x1 - x2)
