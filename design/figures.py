@@ -48,11 +48,12 @@ def plot_s24(cells: list[dict], path: str | Path) -> None:
 
 
 def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), markers=(),
-               ro_mm: float | None = None, g_kpa: float | None = None) -> None:
+               reference=(), ro_mm: float | None = None, g_kpa: float | None = None) -> None:
     """The selection chart in the style of Fig. 3B / S17-S20: contours of each quantity over
     (theta_s, t_s/r_o), the region's boundary, the bistable part hatched (p_min < 0), the
     study's points, and an inset of the achievable (p_max, p_min) range. ``markers``:
-    (label, theta_deg, ts_over_ro) to place, as in Fig. S25. PNG or SVG by the suffix."""
+    (label, theta_deg, ts_over_ro) to place, as in Fig. S25; ``reference``: the same, drawn
+    in grey (the paper's geometries, to compare). PNG or SVG by the suffix."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -87,10 +88,11 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
             ax.plot(lo[0] + b[:, 0] * span[0], lo[1] + b[:, 1] * span[1], "r-", lw=1.5)
         pts = np.array([[p["theta_deg"], p["ts_over_ro"]] for p in chart.points])
         ax.plot(pts[:, 0], pts[:, 1], ".", ms=2, color="0.3")
-        for label, t, s in markers:
-            ax.plot(t, s, "o", mfc="w", mec="r", ms=7)
-            ax.annotate(label, (t, s), xytext=(4, 4), textcoords="offset points", fontsize=8,
-                        color="r")
+        for marks, style, color in ((reference, "s", "0.55"), (markers, "o", "r")):
+            for label, t, s in marks:
+                ax.plot(t, s, style, mfc="w", mec=color, ms=7)
+                ax.annotate(label, (t, s), xytext=(4, 4), textcoords="offset points",
+                            fontsize=8, color=color)
         ax.set_xlabel(r"$\theta_s$ (deg)")
         ax.set_ylabel(r"$t_s/r_o$")
         ax.set_xlim(lo[0], lo[0] + span[0])

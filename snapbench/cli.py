@@ -491,10 +491,13 @@ def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_j
     except DemonstratorError as e:
         raise BadInput(str(e)) from None
     if out:
+        from snapbench.design.demonstrator import TABLE_S5
         from snapbench.design.figures import plot_chart
 
+        # the paper's actuators for the paper's melody, in grey (Table S5)
+        ref = [(k, *v) for k, v in TABLE_S5.items()] if melody == "ode-to-joy" else []
         plot_chart(chart, out, markers=[(a.name, a.theta_deg, a.ts_over_ro) for a in acts],
-                   g_kpa=g_kpa)
+                   reference=ref, g_kpa=g_kpa)
     doc = {"s_max": sol.s_max, "s_min": sol.s_min, "g_kpa": g_kpa, "ro_mm": ro,
            "actuators": [a.__dict__ for a in acts]}
     if as_json:

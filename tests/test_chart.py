@@ -169,6 +169,19 @@ def test_chart_cli_writes_png_and_svg(tmp_path):
     assert r.returncode == 2
 
 
+def test_actuators_cli_json_and_s25_figure(tmp_path):
+    out = tmp_path / "s25.svg"
+    r = subprocess.run(CLI + ["design", "actuators", "--melody", "ode-to-joy", "--material",
+                              "pdms", "--ro", "10mm", "--json", "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert [a["name"] for a in doc["actuators"]] == doc["s_max"]
+    svg = out.read_text()
+    for note in ("G4", "A4", "D4", "B4", "C5", "D5"):  # ours and the paper's, labelled
+        assert svg.count(note) >= 4  # two panels, two marker sets
+
+
 def test_a_labs_own_simulations_become_a_study(tmp_path):
     # one simulated cycle in the simulation-JSON shape, re-labelled over a 3 x 3 grid with
     # pressures scaled per point, stands in for a lab's Abaqus files
