@@ -132,9 +132,9 @@ def test_placement_search_is_exhaustive():
     P = [5.0 + 1.8 * k for k in range(6)]
     Q = [0.5 + 1.8 * rank[x] for x in s_max]
     rng = np.random.default_rng(3)
+    # both spans are exactly five gaps, so a placement needs exactly these six values: random
+    # decoys in the same ranges cannot complete another one
     decoys = rng.uniform([5, 0.5], [14, 9.5], (400, 2))
-    # keep decoys off the solution's lattice so that they cannot complete another one
-    decoys = decoys[np.min(np.abs(((decoys - [5.0, 0.5]) / 1.8) % 1 - 0.5), axis=1) < 0.3]
     cand = {"p_max": np.r_[P, decoys[:, 0]], "p_min": np.r_[Q, decoys[:, 1]]}
     assert place(s_max, s_min, cand, q_bin=0.05) == list(range(6))
     drop = {k: np.delete(v, 2) for k, v in cand.items()}  # D4's geometry gone
