@@ -97,7 +97,7 @@ def grid_check(path) -> None:
     import math
 
     from snapbench.design.chart import Chart
-    from snapbench.design.demonstrator import table_s5_orderings
+    from snapbench.design.demonstrator import TABLE_S5, table_s5_orderings
 
     data = json.loads(path.read_text())
     ok = [p for p in data["points"] if p["status"] == "ok"]
@@ -119,9 +119,12 @@ def grid_check(path) -> None:
           f"{len(pts)} points; our boundary, the best single threshold, is {best[1]:.2f} "
           f"({e * 100:+.0f} %; within 10 %: {'yes' if abs(e) <= 0.10 else 'no'}), separating "
           f"{best[0]}")
-    s_max, s_min = table_s5_orderings(Chart.load(path))
+    chart = Chart.load(path)
+    s_max, s_min = table_s5_orderings(chart)
     print(f"  Table S5 geometries: s_max {' '.join(s_max)} (paper G4 A4 D4 B4 C5 D5), "
-          f"s_min {' '.join(s_min)} (paper D4 G4 A4 B4 C5 D5)")
+          f"s_min {' '.join(s_min)} (paper D4 G4 A4 B4 C5 D5); p_max / p_min at G = 701 kPa: "
+          + ", ".join(f"{k} {float(chart.value('p_max', *v)) * 701:.2f} / "
+                      f"{float(chart.value('p_min', *v)) * 701:.2f}" for k, v in TABLE_S5.items()))
 
 
 if __name__ == "__main__":

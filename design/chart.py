@@ -23,7 +23,7 @@ import numpy as np
 
 DATA = Path(__file__).parent / "data"
 
-# chart quantity -> (dataset key or derivation, label, isochoric?)
+# chart quantity -> (dataset key, None for a ratio in DERIVED; label; isochoric?)
 QUANTITIES = {
     "p_max": ("p_max_over_g", r"$p_{max}/G$", False),
     "p_min": ("p_min_over_g", r"$p_{min}/G$", False),
@@ -56,19 +56,6 @@ def default_dataset() -> Path:
     if not path.exists():
         raise ChartError(f"no study dataset {path}: run `snapbench design study --mesh 4`")
     return path
-
-
-def _value(point: dict, name: str):
-    key = QUANTITIES[name][0]
-    if key is not None:
-        return point.get(key)
-    if name == "p_ratio":
-        a, b = point.get("p_min_over_g"), point.get("p_max_over_g")
-        return None if a is None or not b else a / b
-    if name == "dv_ratio":
-        a, b = point.get("v_min_over_ro3"), point.get("v_max_over_ro3")
-        return None if a is None or not b else a / b
-    raise KeyError(name)
 
 
 @dataclass
@@ -159,11 +146,10 @@ class Chart:
         self.tri = tri
         self.nodes = nodes
         self._interp = {}
-        for name, (_, _, iso) in QUANTITIES.items():
+        for name, (key, _, iso) in QUANTITIES.items():
             if name in DERIVED:
                 continue
-            vals = np.array([np.nan if _value(p, name) is None else _value(p, name)
-                             for p in ok], float)
+            vals = np.array([np.nan if p.get(key) is None else p[key] for p in ok], float)
             good = np.isfinite(vals)
             if good.sum() < 3:
                 continue

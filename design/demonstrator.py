@@ -136,7 +136,7 @@ def _ordered(q, ranks, gap_kpa, margin) -> bool:
                for lo, hi in zip(by_rank, by_rank[1:]))
 
 
-def design_actuators(chart, s_max: list, s_min: list, g_kpa: float, ro_mm: float, **kw):
+def design_actuators(chart, s_max: list, s_min: list, g_kpa: float, **kw):
     """Actuators (in s_max order) realising the orderings with the chart's geometries."""
     gap = {k: kw.pop(k) for k in ("gap_kpa", "margin") if k in kw}
     cand = allowed(chart, g_kpa, **kw)

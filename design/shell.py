@@ -516,8 +516,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     damping, moves dynamically until it rests on another branch (:meth:`_Tracer.snap`); the
     stroke goes on from there. Inflation goes on through every snap to 5 % past the volume
     where the everted branch is back at p_max (S4.5), at most 4 r_o^3 past the first snap
-    (3 r_o^3 without one); deflation at zero
-    added volume, where the pressure and volume left are the closure error. Bifurcations, where
+    (3 r_o^3 without one); deflation at zero added volume, where the pressure and volume left
+    are the closure error. Bifurcations, where
     the stability at fixed volume changes without a turn (read off the sign of the factorised
     Jacobian), are passed through and listed in the notes. ``until="pmax"`` stops inflation
     at its first snap or once the pressure has fallen 5 % below its maximum (for studies of

@@ -38,6 +38,11 @@ def _guard(fn, *args, **kwargs):
         raise BadInput(str(e)) from None
 
 
+# options several commands share
+_JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+_RO = click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="snapbench")
 def main() -> None:
@@ -71,7 +76,7 @@ def _load_sequence(melody: str | None, notes: str | None, midi: str | None) -> l
 @click.option("--midi", type=click.Path(dir_okay=False), help="Monophonic MIDI file.")
 @click.option("--max-solutions", default=100, show_default=True, type=click.IntRange(min=0),
               help="How many solutions to list (the count is always exact).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 def design_sequence(melody, notes, midi, max_solutions, as_json):
     """Every threshold ordering (s_max, s_min) that plays a sequence, with its pressure signal.
 
@@ -127,7 +132,7 @@ def design_sequence(melody, notes, midi, max_solutions, as_json):
 @click.option("--samples", type=click.IntRange(min=1),
               help="Monte Carlo: this many distinct uniformly drawn sequences (default 10^4).")
 @click.option("--seed", type=int, default=None, help="Seed for Monte Carlo sampling.")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 def design_stats(n, h, exhaustive, samples, seed, as_json):
     """S7.5 statistics of one (n, h) cell: alpha, mu, eta (Fig. S24).
 
@@ -230,14 +235,14 @@ def _length_mm(text: str, name: str) -> float:
 @design.command("simulate")
 @click.option("--theta", "theta_deg", required=True, type=float, help="Cone angle theta_s (deg).")
 @click.option("--ts-ratio", required=True, type=float, help="Shell thickness t_s / r_o.")
-@click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+@_RO
 @click.option("--mesh", "n_thick", default=DEFAULT_MESH, show_default=True, type=click.IntRange(1, 16),
               help="Elements across the shell thickness (docs/shell-model.md: mesh study).")
 @click.option("--g", "g_text", default="1kPa", show_default=True,
               help="Shear modulus G (pressures scale with it; p/G does not).")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Write the curve as simulation JSON (the shape `snapbench analyze` reads).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json):
     """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
     import json
@@ -411,7 +416,7 @@ def design_chart(out, quantities, g_text, study):
 @click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o (S6.2).")
 @click.option("--dvmax", "dvmax_text", help="S6.3: target isochoric volume on inflation (uL).")
 @click.option("--dvmin", "dvmin_text", help="S6.3: target isochoric volume on deflation (uL).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 @_STUDY
 def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, as_json, study):
     """Geometries with target thresholds: every contour intersection (S6.2), or with target
@@ -462,14 +467,14 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
 @click.option("--melody", required=True, help="Built-in melody (ode-to-joy).")
 @click.option("--material", default="pdms", show_default=True,
               type=click.Choice(["pdms", "dragon-skin-30"]), help="Actuator material (sets G).")
-@click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+@_RO
 @click.option("--supply", "supply_text", default="60kPa", show_default=True,
               help="Highest pressure the supply delivers.")
 @click.option("--gap", "gap_text", default="1.8kPa", show_default=True,
               help="Smallest difference between two actuators' thresholds (S8).")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Also draw the chart with the actuators marked (Fig. S25): .png or .svg.")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 @_STUDY
 def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_json, study):
     """The piano demonstrator's actuators (S8): orderings, thresholds, geometries."""
@@ -485,7 +490,7 @@ def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_j
     ro = _length_mm(ro_text, "--ro")
     chart = _chart(study)
     try:
-        acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa, ro,
+        acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa,
                                 supply_kpa=_pressure_kpa(supply_text, "--supply"),
                                 gap_kpa=_pressure_kpa(gap_text, "--gap"))
     except DemonstratorError as e:
@@ -724,7 +729,7 @@ def import_cmd(path, out, overwrite):
 @main.command("analyze")
 @click.argument("paths", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--events", is_flag=True, help="Add every snap event of every stroke.")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@_JSON
 def analyze_cmd(paths, events, as_json):
     """Thresholds of run files (.h5), CSVs or simulation JSON (S5), in kPa and µL.
 

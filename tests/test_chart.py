@@ -145,7 +145,7 @@ def test_placement_search_is_exhaustive():
 def test_demonstrator_design_respects_its_constraints(chart):
     s_max = ["G4", "A4", "D4", "B4", "C5", "D5"]
     s_min = ["D4", "G4", "A4", "B4", "C5", "D5"]
-    acts = design_actuators(chart, s_max, s_min, 701.0, 10.0)
+    acts = design_actuators(chart, s_max, s_min, 701.0)
     by = {a.name: a for a in acts}
     pm = [by[k].p_max_kpa for k in s_max]
     pn = [by[k].p_min_kpa for k in s_min]
