@@ -2,7 +2,8 @@
 
 Whole cycles at the four published geometries at the default mesh (that of `design simulate`),
 on a pool of 2 processes; prints our value, the published one and whether it is
-within the issue's tolerance (p_max/G 10 %, p_min/G 0.005), and draws the four PV curves to
+within the issue's tolerance (p_max/G 10 %, p_min/G 0.005), the cycle's largest principal
+log strain (S4.4: 0.37 at (46 deg, 0.144)), and draws the four PV curves to
 docs/figures/pv-published.png.
 
     ./dev bench bench_shell_published
@@ -38,8 +39,8 @@ def main() -> None:
     with ProcessPoolExecutor(2) as pool:
         results = list(pool.map(one, PUBLISHED))
     print("| geometry | p_max/G | published | error | within 10 % | p_min/G | published | "
-          "difference | within 0.005 | closure | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "difference | within 0.005 | closure | max log strain | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for (th, ts, pmax, pmin), (r, closure, s, _) in zip(PUBLISHED, results):
         e = (r["p_max_over_g"] - pmax) / pmax
         if r["p_min_over_g"] is None:
@@ -50,7 +51,7 @@ def main() -> None:
             d = f"{d:+.4f}"
         print(f"| ({th}°, {ts}) | {r['p_max_over_g']:.4f} | {pmax} | {e * 100:+.1f} % | "
               f"{'yes' if abs(e) <= 0.10 else 'no'} | {pm} | {pmin} | {d} | {ok} | "
-              f"{closure:.1e} | {s:.0f} |")
+              f"{closure:.1e} | {r['strain_max']:.2f} | {s:.0f} |")
     figure(results)
     grid_checks()
 

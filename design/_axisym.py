@@ -164,6 +164,34 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
 
 
 @njit(cache=True)
+def max_log_strain(u, conn, dhdX, h, R):
+    """The largest principal logarithmic strain ln(lambda_max) over every quadrature point
+    (the in-plane stretches and the hoop stretch) at nodal displacements u (nnode, 2)."""
+    ncell, nqp = R.shape
+    best = 0.0
+    for e in range(ncell):
+        for q in range(nqp):
+            a = 1.0
+            b = 0.0
+            c = 0.0
+            d = 1.0
+            ur = 0.0
+            for n in range(9):
+                k = conn[e, n]
+                a += u[k, 0] * dhdX[e, q, n, 0]
+                b += u[k, 0] * dhdX[e, q, n, 1]
+                c += u[k, 1] * dhdX[e, q, n, 0]
+                d += u[k, 1] * dhdX[e, q, n, 1]
+                ur += u[k, 1] * h[q, n]
+            tr = a * a + b * b + c * c + d * d
+            det = a * d - b * c
+            lam2 = 0.5 * (tr + math.sqrt(max(tr * tr - 4.0 * det * det, 0.0)))
+            hoop = 1.0 + ur / R[e, q]
+            best = max(best, 0.5 * math.log(lam2), math.log(max(hoop, 1e-300)))
+    return best
+
+
+@njit(cache=True)
 def cavity(x, path, want_h, grad, hess):
     """Cavity volume V = int pi r^2 dz along the deformed inner boundary (quadratic edges,
     3-point Gauss: exact), its gradient (len(path), 2) and, if want_h, its Hessian
@@ -306,6 +334,10 @@ class Compiled:
         self.energy = cells(u_full, self.conn, self.dhdX, self.h, self.R, self.dA, self.V,
                             self.mu, self.bulk, want_k, self.fe, self.ke)
         return self.energy
+
+    def max_strain(self, u_full: np.ndarray) -> float:
+        """Largest principal logarithmic strain at u_full (S4.4 quotes 0.37 for Fig. 2A)."""
+        return max_log_strain(u_full, self.conn, self.dhdX, self.h, self.R)
 
     def internal_force(self) -> np.ndarray:
         out = np.empty(self.n)

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ._axisym import Compiled, Condensed, parity
+from ._fourier import first_loss
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
 MODEL_VERSION = "shell-3"  # bump when a change alters results (the study cache keys on it)
@@ -78,6 +79,10 @@ class Curve:
     newton: int
     notes: list = field(default_factory=list)
     dy_snap: float | None = None  # apex travel in the first isochoric snap on inflation, mm
+    # per stroke, where the path first loses stability to a non-axisymmetric Fourier mode:
+    # (n, added volume mm^3, pressure kPa); only the modes simulate() was asked to check
+    asym: dict = field(default_factory=dict)
+    strain_max: float = 0.0  # largest principal logarithmic strain of the recorded states
 
 
 class ShellModel:
@@ -507,7 +512,8 @@ class _Tracer:
 
 
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
-             max_iter: int = 8, max_steps: int = 1500, until: str = "cycle") -> Curve:
+             max_iter: int = 8, max_steps: int = 1500, until: str = "cycle",
+             modes: tuple = ()) -> Curve:
     """The volume-controlled cycle of S3.2 in the model.
 
     Each stroke is traced by pseudo-arclength continuation. Where the volume turns (an
@@ -521,7 +527,10 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     the stability at fixed volume changes without a turn (read off the sign of the factorised
     Jacobian), are passed through and listed in the notes. ``until="pmax"`` stops inflation
     at its first snap or once the pressure has fallen 5 % below its maximum (for studies of
-    p_max alone).
+    p_max alone). ``modes`` (e.g. (1, 2, 3, 4)) checks each stroke's equilibria against those
+    non-axisymmetric Fourier modes (design/_fourier.py) and records in ``Curve.asym`` where
+    each stroke first loses stability to one: where a 3D shell would leave the axisymmetric
+    path (S4.1). It does not change the path.
     """
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
@@ -531,11 +540,20 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     rows = {"infl": [(0.0, 0.0, 0.0, 0.0)], "defl": []}
     notes: list = []
 
+    strain = [0.0]
+
     def row(s):
+        strain[0] = max(strain[0], model._c.max_strain(model._put(s.x)))
         return (s.p, s.v - v0, model.apex_y(), model.energy(s.x))
 
+    kept = {"infl": [], "defl": []}  # the equilibria, for the Fourier-mode check
+
     def rec(name):
-        return lambda s: rows[name].append(row(s))
+        def record(s):
+            rows[name].append(row(s))
+            if modes:
+                kept[name].append((s.x, s.p, s.v))
+        return record
 
     peak = [0.0]
     snaps = {"infl": [], "defl": []}  # volumes (added) where each stroke's snaps started
@@ -602,6 +620,13 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     for v, p, sign in T.bifurcations:
         notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
                      f"at V/r_o^3 = {(v - v0) / ro3:.4f}, p/G = {p / G:.5f} (a bifurcation)")
+    asym = {}
+    for name, states in kept.items():
+        hit = first_loss(model, [(x, p) for x, p, _ in states], modes) if states else None
+        if hit is not None:
+            k, f, n = hit
+            (_, p0, v0_), (_, p1, v1) = states[k], states[min(k + 1, len(states) - 1)]
+            asym[name] = (n, v0_ + f * (v1 - v0_) - v0, p0 + f * (p1 - p0))
     v_snap_up = snaps["infl"][0] if snaps["infl"] and until == "cycle" else None
     v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
@@ -618,7 +643,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
             u0 = d["u"][-1] if p.size else u0
     return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
                  closure, time.perf_counter() - t0, T.steps, T.newton, notes,
-                 jumps["infl"][0] if jumps["infl"] else None)
+                 jumps["infl"][0] if jumps["infl"] else None, asym, strain[0])
 
 
 def _extremum(v, p, kind, floor):
@@ -686,7 +711,9 @@ def thresholds(c: Curve) -> dict:
     p ΔV - change of internal energy) run from there to where the other branch first reaches
     the same pressure: the everted branch after the isochoric snap for p_max, the inflation
     branch for p_min. Isochoric: the turning points in volume where the simulated snaps
-    started. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
+    started. With ``Curve.asym`` (simulate(modes=...)): n_asym_infl, v_asym_infl_over_ro3,
+    p_asym_infl_over_g (and _defl), where each stroke first loses stability to a Fourier
+    mode n >= 1. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
     r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
     stroke, the apex travel from the state at p_max to the state at p_min, is
     ``dy_states_over_ro``.
@@ -696,7 +723,11 @@ def thresholds(c: Curve) -> dict:
     keys = ("p_max_over_g", "p_min_over_g", "v_max_over_ro3", "v_min_over_ro3",
             "stroke_pmax_over_ro", "v_pmax_over_ro3", "dy_snap_over_ro", "dv_pmax_over_ro3",
             "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
-            "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro")
+            "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro",
+            "strain_max")
+    if c.asym:
+        keys += tuple(f"{q}_asym_{name}{unit}" for name in ("infl", "defl")
+                      for q, unit in (("n", ""), ("v", "_over_ro3"), ("p", "_over_g")))
     out = dict.fromkeys(keys)
     fi, fd = c.infl, c.defl
     floor = 1e-4 * G
@@ -752,4 +783,9 @@ def thresholds(c: Curve) -> dict:
         out["dy_snap_over_ro"] = c.dy_snap / ro
     if c.v_snap_defl is not None:
         out["v_min_over_ro3"] = c.v_snap_defl / ro3
+    out["strain_max"] = c.strain_max
+    for name, (n, v, p) in c.asym.items():
+        out[f"n_asym_{name}"] = n
+        out[f"v_asym_{name}_over_ro3"] = v / ro3
+        out[f"p_asym_{name}_over_g"] = p / G
     return out

@@ -242,8 +242,11 @@ def _length_mm(text: str, name: str) -> float:
               help="Shear modulus G (pressures scale with it; p/G does not).")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Write the curve as simulation JSON (the shape `snapbench analyze` reads).")
+@click.option("--modes", "modes_text", default="", metavar="N[,N...|A-B]",
+              help="Also check the path against these non-axisymmetric Fourier modes (e.g. "
+                   "1-4): where a 3D shell would first leave it (n_asym_*, v_asym_*, p_asym_*).")
 @_JSON
-def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json):
+def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, as_json):
     """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
     import json
     import warnings
@@ -253,11 +256,12 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json)
 
     ro = _length_mm(ro_text, "--ro")
     g_kpa = _pressure_kpa(g_text, "--g")
+    modes = _modes(modes_text)
     warnings.filterwarnings("ignore", module="felupe")
     try:
         geom = Geometry(theta_deg, ts_ratio * ro, ro_mm=ro, ri_mm=0.2 * ro)
         model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick)
-        curve = simulate(model)
+        curve = simulate(model, modes=modes)
     except GeometryError as e:
         raise BadInput(str(e)) from None
     except SolverError as e:
@@ -295,8 +299,29 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, as_json)
     click.echo(f"  p_max/G {fmt(res['p_max_over_g'])}   p_min/G {fmt(res['p_min_over_g'])}")
     click.echo(f"  isochoric V/r_o^3: inflation {fmt(res['v_max_over_ro3'])}, "
                f"deflation {fmt(res['v_min_over_ro3'])}")
+    for name, label in (("infl", "inflation"), ("defl", "deflation")):
+        if modes and name in curve.asym:
+            click.echo(f"  {label} first loses stability to mode n = {res[f'n_asym_{name}']} at "
+                       f"V/r_o^3 {fmt(res[f'v_asym_{name}_over_ro3'])}, "
+                       f"p/G {fmt(res[f'p_asym_{name}_over_g'])}")
+        elif modes:
+            click.echo(f"  {label} stays stable in modes {', '.join(map(str, modes))}")
     for note in curve.notes:
         click.echo(f"  note: {note}")
+
+
+def _modes(text: str) -> tuple:
+    """'1-4' or '1,2,5' -> the Fourier modes (n >= 1); '' -> none."""
+    out = set()
+    try:
+        for part in filter(None, (t.strip() for t in text.split(","))):
+            lo, dash, hi = part.partition("-")
+            out.update(range(int(lo), int(hi if dash else lo) + 1))
+    except ValueError:
+        raise BadInput(f"--modes {text!r}: give numbers like 1-4 or 1,2,5") from None
+    if any(n < 1 for n in out):
+        raise BadInput("--modes: Fourier modes are n >= 1 (n = 0 is the axisymmetric model)")
+    return tuple(sorted(out))
 
 
 @design.command("study")
