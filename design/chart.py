@@ -34,6 +34,9 @@ QUANTITIES = {
     "p_ratio": (None, r"$p_{min}/p_{max}$", False),
     "dv_ratio": (None, r"$\Delta V_{min}/\Delta V_{max}$", True),
     "dpdf": ("dpdf_pmax_ro2", r"$r_o^2\,dp_{max}/dF_y$", False),
+    # below 1 where the cone buckles out of axisymmetry before its axisymmetric p_max: the
+    # chart's p_max there is an upper bound (docs/shell-model.md, 3D stability)
+    "buckle": ("p_buckle_over_pmax", r"$p$ at first 3D instability $/\,p_{max}$", False),
 }
 
 

@@ -28,6 +28,7 @@ from ._fourier import first_loss
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
 MODEL_VERSION = "shell-3"  # bump when a change alters results (the study cache keys on it)
+MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
 
 
 class SolverError(RuntimeError):
@@ -82,6 +83,7 @@ class Curve:
     # per stroke, where the path first loses stability to a non-axisymmetric Fourier mode:
     # (n, added volume mm^3, pressure kPa); only the modes simulate() was asked to check
     asym: dict = field(default_factory=dict)
+    modes: tuple = ()  # the Fourier modes checked (asym is empty if none lost stability)
     strain_max: float = 0.0  # largest principal logarithmic strain of the recorded states
 
 
@@ -643,7 +645,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
             u0 = d["u"][-1] if p.size else u0
     return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
                  closure, time.perf_counter() - t0, T.steps, T.newton, notes,
-                 jumps["infl"][0] if jumps["infl"] else None, asym, strain[0])
+                 jumps["infl"][0] if jumps["infl"] else None, asym, tuple(modes), strain[0])
 
 
 def _extremum(v, p, kind, floor):
@@ -711,9 +713,11 @@ def thresholds(c: Curve) -> dict:
     p ΔV - change of internal energy) run from there to where the other branch first reaches
     the same pressure: the everted branch after the isochoric snap for p_max, the inflation
     branch for p_min. Isochoric: the turning points in volume where the simulated snaps
-    started. With ``Curve.asym`` (simulate(modes=...)): n_asym_infl, v_asym_infl_over_ro3,
+    started. With ``Curve.modes`` (simulate(modes=...)): n_asym_infl, v_asym_infl_over_ro3,
     p_asym_infl_over_g (and _defl), where each stroke first loses stability to a Fourier
-    mode n >= 1. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
+    mode n >= 1 (None: it stays stable), and p_buckle_over_pmax: the share of the axisymmetric p_max a 3D shell is
+    sure to reach, p_asym_infl / p_max if that loss comes first, else 1. Load sensitivity
+    (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
     r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
     stroke, the apex travel from the state at p_max to the state at p_min, is
     ``dy_states_over_ro``.
@@ -725,9 +729,10 @@ def thresholds(c: Curve) -> dict:
             "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
             "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro",
             "strain_max")
-    if c.asym:
+    if c.modes:
         keys += tuple(f"{q}_asym_{name}{unit}" for name in ("infl", "defl")
                       for q, unit in (("n", ""), ("v", "_over_ro3"), ("p", "_over_g")))
+        keys += ("p_buckle_over_pmax",)
     out = dict.fromkeys(keys)
     fi, fd = c.infl, c.defl
     floor = 1e-4 * G
@@ -788,4 +793,8 @@ def thresholds(c: Curve) -> dict:
         out[f"n_asym_{name}"] = n
         out[f"v_asym_{name}_over_ro3"] = v / ro3
         out[f"p_asym_{name}_over_g"] = p / G
+    if c.modes and out["p_max_over_g"] is not None:
+        first = c.asym.get("infl")
+        before = first is not None and first[1] / ro3 < out["v_pmax_over_ro3"]
+        out["p_buckle_over_pmax"] = first[2] / G / out["p_max_over_g"] if before else 1.0
     return out

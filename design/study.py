@@ -33,10 +33,11 @@ class Point:
     mesh: int = DEFAULT_MESH
 
     def key(self) -> str:
-        from .shell import MODEL_VERSION
+        from .shell import MODEL_VERSION, MODES_3D
 
         text = json.dumps({"theta": round(self.theta_deg, 6), "ts": round(self.ts_over_ro, 6),
-                           "mesh": self.mesh, "model": MODEL_VERSION}, sort_keys=True)
+                           "mesh": self.mesh, "model": MODEL_VERSION, "modes": MODES_3D},
+                          sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -64,7 +65,8 @@ def curve_record(curve) -> dict:
     return {"infl": {k: np.round(curve.infl[k], 10).tolist() for k in "pvyu"},
             "defl": {k: np.round(curve.defl[k], 10).tolist() for k in "pvyu"},
             "v_snap_infl": curve.v_snap_infl, "v_snap_defl": curve.v_snap_defl,
-            "dy_snap": curve.dy_snap, "v0": curve.v0}
+            "dy_snap": curve.dy_snap, "v0": curve.v0, "asym": curve.asym,
+            "modes": list(curve.modes), "strain_max": curve.strain_max}
 
 
 def rethreshold(result: dict) -> dict:
@@ -79,7 +81,8 @@ def rethreshold(result: dict) -> dict:
                   {k: np.asarray(v) for k, v in c["infl"].items()},
                   {k: np.asarray(v) for k, v in c["defl"].items()}, c["v0"], c["v_snap_infl"],
                   c["v_snap_defl"], result.get("closure_error", float("nan")), 0.0, 0, 0,
-                  dy_snap=c["dy_snap"])
+                  dy_snap=c["dy_snap"], asym={k: tuple(v) for k, v in c.get("asym", {}).items()},
+                  modes=tuple(c.get("modes", ())), strain_max=c.get("strain_max", 0.0))
     return {**result, **thresholds(curve)}
 
 
@@ -89,14 +92,14 @@ def run_point(point: Point) -> dict:
 
     warnings.filterwarnings("ignore", module="felupe")
     from .geometry import Geometry
-    from .shell import MODEL_VERSION, ShellModel, simulate, thresholds
+    from .shell import MODEL_VERSION, MODES_3D, ShellModel, simulate, thresholds
 
     t0 = time.perf_counter()
     out = {"theta_deg": point.theta_deg, "ts_over_ro": point.ts_over_ro, "mesh": point.mesh,
            "model": MODEL_VERSION}
     try:
         geom = Geometry(point.theta_deg, point.ts_over_ro * 10.0)
-        curve = simulate(ShellModel(geom, n_thick=point.mesh))
+        curve = simulate(ShellModel(geom, n_thick=point.mesh), modes=MODES_3D)
         out.update(thresholds(curve))
         out["closure_error"] = curve.closure_error
         out["notes"] = curve.notes

@@ -434,6 +434,9 @@ def design_chart(out, quantities, g_text, study):
                f"({chart.provenance.get('model', '?')}, mesh {chart.provenance.get('mesh', '?')})")
 
 
+BUCKLE_WARN = 0.98  # below this share of p_max, invert warns that 3D p_max may be lower
+
+
 @design.command("invert")
 @click.option("--pmax", "pmax_text", required=True, help="Target p_max, e.g. 24kPa.")
 @click.option("--pmin", "pmin_text", required=True, help="Target p_min, e.g. 12kPa.")
@@ -486,6 +489,11 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
                    f"dp_max/d(t_s/r_o) {sens.get('dp_max_dts_over_ro', float('nan')):+.4f} G; "
                    f"stroke {d['values'].get('dy', float('nan')):.3f} r_o; "
                    f"r_o^2 dp/dF_y {d['values'].get('dpdf', float('nan')):.3f}")
+        buckle = d["values"].get("buckle")
+        if buckle is not None and buckle < BUCKLE_WARN:
+            click.echo(f"  caution: the cone buckles out of axisymmetry at {buckle:.2f} of its "
+                       "p_max; a real shell's p_max may lie below the chart's "
+                       "(docs/shell-model.md, 3D stability)")
 
 
 @design.command("actuators")

@@ -214,3 +214,22 @@ def test_a_labs_own_simulations_become_a_study(tmp_path):
     assert scaled["p_max_over_g"] == pytest.approx(1.6 * base["p_max_over_g"], rel=1e-3)
     chart = Chart.load(out)
     assert chart.value("p_max", 30.0, 0.08) == pytest.approx(base["p_max_over_g"], rel=0.1)
+
+
+def test_the_buckling_chart_marks_thin_steep_cones(chart):
+    # the shipped study checks Fourier modes 1..4 at every point: thick shallow cones reach
+    # their axisymmetric p_max in 3D, thin steep ones buckle (n = 2, 3) well before it
+    assert chart.value("buckle", 25.0, 0.18) > 0.97
+    assert chart.value("buckle", 52.5, 0.06) < 0.6
+    near = [p for p in chart.points if p["theta_deg"] == 52.5 and p["ts_over_ro"] == 0.06][0]
+    assert near["n_asym_infl"] in (2, 3)
+    assert near["p_asym_infl_over_g"] < near["p_max_over_g"]
+
+
+def test_invert_cautions_where_the_cone_buckles_first(chart):
+    args = ["design", "invert", "--pmin", "0.5kPa", "--g", "1000kPa", "--ro", "10mm"]
+    thin = subprocess.run(CLI + args + ["--pmax", "18kPa"], capture_output=True, text=True)
+    assert thin.returncode == 0 and "caution: the cone buckles" in thin.stdout
+    thick = subprocess.run(CLI + ["design", "invert", "--pmax", "25.1kPa", "--pmin", "20.6kPa",
+                                  "--g", "1000kPa", "--ro", "10mm"], capture_output=True, text=True)
+    assert thick.returncode == 0 and "caution" not in thick.stdout

@@ -152,7 +152,7 @@ def test_the_mode_check_does_not_change_the_path(checked):
     plain = simulate(ShellModel(Geometry(46, 1.44), n_thick=2))
     assert np.array_equal(plain.infl["p"], checked.infl["p"])
     assert np.array_equal(plain.defl["v"], checked.defl["v"])
-    assert not plain.asym and "n_asym_infl" not in thresholds(plain)
+    assert not plain.asym and not plain.modes and "n_asym_infl" not in thresholds(plain)
 
 
 @pytest.mark.parametrize("text", ["0-2", "x", "3-"])
@@ -164,3 +164,16 @@ def test_simulate_cli_rejects_bad_modes(text):
                         "46", "--ts-ratio", "0.144", "--mesh", "1", "--modes", text],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--modes" in r.stderr
+
+
+def test_a_study_point_keeps_the_mode_check_through_its_cache():
+    # the study checks modes 1..4; the cached curve record carries the result, so that
+    # recomputing the thresholds from the cache keeps it
+    from snapbench.design.study import Point, rethreshold, run_point
+
+    r = run_point(Point(40.0, 0.10, mesh=1))
+    assert r["status"] == "ok" and r["n_asym_infl"] in (1, 2, 3, 4)
+    assert 0 < r["p_buckle_over_pmax"] <= 1
+    again = rethreshold(r)
+    for k in ("n_asym_infl", "v_asym_infl_over_ro3", "p_buckle_over_pmax", "strain_max"):
+        assert again[k] == pytest.approx(r[k], rel=1e-6)  # the record rounds curves to 1e-10
