@@ -50,7 +50,8 @@ def fmt(x, d=4):
 def where(r, name):
     if r.get(f"n_asym_{name}") is None:
         return "stable", "—", "—"
-    return str(r[f"n_asym_{name}"]), fmt(r[f"v_asym_{name}_over_ro3"]), fmt(r[f"p_asym_{name}_over_g"])
+    return (str(r[f"n_asym_{name}"]), fmt(r[f"v_asym_{name}_over_ro3"]),
+            fmt(r[f"p_asym_{name}_over_g"]))
 
 
 def main() -> None:
@@ -72,7 +73,8 @@ def main() -> None:
     print("| mesh | inflation: n | V/r_o^3 | p/G | deflation: n | V/r_o^3 | p/G |")
     print("|---|---|---|---|---|---|---|")
     for n_thick, r in zip((4, 6), deep):
-        print(f"| {n_thick} across | {' | '.join(where(r, 'infl'))} | {' | '.join(where(r, 'defl'))} |")
+        cols = " | ".join(where(r, "infl") + where(r, "defl"))
+        print(f"| {n_thick} across | {cols} |")
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ About an axisymmetric equilibrium, a perturbation
 decouples by Fourier mode: the second variation of the 3D potential is a quadratic form
 w^T K_n w on the same (R, Z) mesh with three components per node. The state is stable
 against mode n while K_n is positive definite; where an eigenvalue of K_n crosses zero the
-everted shell bifurcates out of axisymmetry. The potential is the model's own (shell.py,
+shell bifurcates out of axisymmetry. The potential is the model's own (shell.py,
 _axisym.py): neo-Hooke plus the cell-wise mean dilatation, taken per angle phi in 3D, and the
 follower pressure's -p V_cav.
 
@@ -17,7 +17,8 @@ so K_n is the same under volume and pressure control. The gradient of a perturba
 cylindrical basis splits into the cos-components (F_zZ, F_zR, F_rZ, F_rR, F_phiphi), whose
 elasticity is the axisymmetric one, and the sin-components (F_rPhi, F_zPhi, F_phiR, F_phiZ),
 which the axisymmetric model never sees. Matrices hold the second variation integrated over
-the turn (the integral of cos^2 and sin^2 over it is pi); local dofs are 3 node + (0: z, 1: r, 2: phi).
+the turn (the integral of cos^2 and sin^2 over it is pi); local dofs are 3 node + (0: z,
+1: r, 2: phi). Neo-Hooke only, like the compiled kernel.
 """
 
 from __future__ import annotations

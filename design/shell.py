@@ -534,6 +534,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     each stroke first loses stability to one: where a 3D shell would leave the axisymmetric
     path (S4.1). It does not change the path.
     """
+    if modes and model.material.model != "neo-hooke":
+        raise GeometryError("the Fourier-mode check evaluates neo-Hooke only")
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
     ro3, G = T.ro3, T.G
@@ -627,8 +629,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         hit = first_loss(model, [(x, p) for x, p, _ in states], modes) if states else None
         if hit is not None:
             k, f, n = hit
-            (_, p0, v0_), (_, p1, v1) = states[k], states[min(k + 1, len(states) - 1)]
-            asym[name] = (n, v0_ + f * (v1 - v0_) - v0, p0 + f * (p1 - p0))
+            (_, pa, va), (_, pb, vb) = states[k], states[min(k + 1, len(states) - 1)]
+            asym[name] = (n, va + f * (vb - va) - v0, pa + f * (pb - pa))
     v_snap_up = snaps["infl"][0] if snaps["infl"] and until == "cycle" else None
     v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
@@ -715,10 +717,10 @@ def thresholds(c: Curve) -> dict:
     branch for p_min. Isochoric: the turning points in volume where the simulated snaps
     started. With ``Curve.modes`` (simulate(modes=...)): n_asym_infl, v_asym_infl_over_ro3,
     p_asym_infl_over_g (and _defl), where each stroke first loses stability to a Fourier
-    mode n >= 1 (None: it stays stable), and p_buckle_over_pmax: the share of the axisymmetric p_max a 3D shell is
-    sure to reach, p_asym_infl / p_max if that loss comes first, else 1. Load sensitivity
-    (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given as
-    r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
+    mode n >= 1 (None: it stays stable), and p_buckle_over_pmax: the share of the
+    axisymmetric p_max a 3D shell is sure to reach, p_asym_infl / p_max if that loss comes
+    first, else 1. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given
+    as r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
     stroke, the apex travel from the state at p_max to the state at p_min, is
     ``dy_states_over_ro``.
     """

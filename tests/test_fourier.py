@@ -177,3 +177,12 @@ def test_a_study_point_keeps_the_mode_check_through_its_cache():
     again = rethreshold(r)
     for k in ("n_asym_infl", "v_asym_infl_over_ro3", "p_buckle_over_pmax", "strain_max"):
         assert again[k] == pytest.approx(r[k], rel=1e-6)  # the record rounds curves to 1e-10
+
+
+def test_the_mode_check_refuses_ogden():
+    from snapbench.design.geometry import GeometryError
+    from snapbench.design.shell import Material
+
+    ogden = Material(model="ogden", ogden_mu=(1.0,), ogden_alpha=(2.0,))
+    with pytest.raises(GeometryError, match="neo-Hooke only"):
+        simulate(ShellModel(Geometry(46, 1.44), ogden, n_thick=1), modes=(1,))
