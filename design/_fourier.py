@@ -283,7 +283,7 @@ def unstable(K) -> bool:
     """True if the symmetric K has a negative eigenvalue (from its inertia; where SuperLU
     had to pivot off the diagonal, from the eigenvalue nearest zero)."""
     count = negative_eigenvalues(K)
-    return count > 0 if count >= 0 else lowest_eigenvalue(K, 1.0) < 0
+    return count > 0 if count >= 0 else lowest_eigenvalue(K) < 0
 
 
 def first_loss(model, states, modes, stride: int = 8):
@@ -326,7 +326,7 @@ def first_loss(model, states, modes, stride: int = 8):
         lam = []
         for j in (good, k):
             x, p = states[j]
-            lam.append(lowest_eigenvalue(stiff[n].matrix(model._put(x), p), 1.0))
+            lam.append(lowest_eigenvalue(stiff[n].matrix(model._put(x), p)))
         f = lam[0] / (lam[0] - lam[1]) if lam[0] > 0 > lam[1] else 1.0
         return good, min(max(f, 0.0), 1.0), n
     return None
@@ -343,8 +343,8 @@ def negative_eigenvalues(K) -> int:
     return int(np.count_nonzero(lu.U.diagonal() < 0))
 
 
-def lowest_eigenvalue(K, scale: float) -> float:
-    """The eigenvalue of K nearest zero (shift-invert), divided by ``scale``."""
-    w = spla.eigsh(K, k=1, sigma=-1e-9 * scale, which="LM", return_eigenvectors=False)
-    return float(w[0]) / scale
+def lowest_eigenvalue(K) -> float:
+    """The eigenvalue of the symmetric K nearest zero (shift-invert)."""
+    w = spla.eigsh(K, k=1, sigma=-1e-9, which="LM", return_eigenvectors=False)
+    return float(w[0])
 

@@ -126,7 +126,7 @@ def test_inertia_counts_negative_eigenvalues():
     m = ShellModel(Geometry(46, 1.44), n_thick=2)
     K = F.ModeStiffness(m, 1).matrix(m.u.values * 0.0, 0.0)
     assert F.negative_eigenvalues(K) == 0 and not F.unstable(K)  # the clamped, unloaded cone
-    lam = F.lowest_eigenvalue(K, 1.0)
+    lam = F.lowest_eigenvalue(K)
     import scipy.sparse as sp
     shifted = (K - 1.5 * lam * sp.identity(K.shape[0])).tocsc()
     assert F.negative_eigenvalues(shifted) >= 1 and F.unstable(shifted)
