@@ -27,6 +27,59 @@ _XI = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
 _WXI = np.array([5 / 9, 8 / 9, 5 / 9])
 
 
+# inlined: as a call per quadrature point it cost cells() 8 %
+@njit(cache=True, inline="always")
+def gradient(u, conn, dhdX, h, R, e, q, f):
+    """Deformation gradient of cell e at quadrature point q into f: (F_zZ, F_zR, F_rZ, F_rR,
+    F_phiphi) in felupe's order (component 0 axial, 1 radial); arguments as for cells()."""
+    a = 1.0
+    b = 0.0
+    c = 0.0
+    d = 1.0
+    ur = 0.0
+    for n in range(9):
+        k = conn[e, n]
+        g0 = dhdX[e, q, n, 0]
+        g1 = dhdX[e, q, n, 1]
+        a += u[k, 0] * g0
+        b += u[k, 0] * g1
+        c += u[k, 1] * g0
+        d += u[k, 1] * g1
+        ur += u[k, 1] * h[q, n]
+    f[0] = a
+    f[1] = b
+    f[2] = c
+    f[3] = d
+    f[4] = 1.0 + ur / R[e, q]
+
+
+@njit(cache=True, inline="always")
+def material_hessian(f, Jf, I1, g, g1, g2, mu, p, C):
+    """C = d2/df2 of G/2 (J^-2/3 I1 - 3) + p J at fixed p on the five components of f, with
+    Jf = dJ/df, g = J^-2/3 and g1, g2 its first two derivatives in J. Returns the factor
+    G/2 g1 I1 + p that multiplies d2J/dF2 (the out-of-plane components need it too)."""
+    a, b, c, d, ee = f[0], f[1], f[2], f[3], f[4]
+    for i in range(5):
+        for j in range(5):
+            C[i, j] = 0.5 * mu * (g2 * I1 * Jf[i] * Jf[j]
+                                  + 2.0 * g1 * (f[i] * Jf[j] + Jf[i] * f[j]))
+        C[i, i] += mu * g
+    cq = 0.5 * mu * g1 * I1 + p  # times d2J/df2
+    C[0, 3] += cq * ee
+    C[3, 0] += cq * ee
+    C[0, 4] += cq * d
+    C[4, 0] += cq * d
+    C[1, 2] -= cq * ee
+    C[2, 1] -= cq * ee
+    C[1, 4] -= cq * c
+    C[4, 1] -= cq * c
+    C[2, 4] -= cq * b
+    C[4, 2] -= cq * b
+    C[3, 4] += cq * a
+    C[4, 3] += cq * a
+    return cq
+
+
 @njit(cache=True)
 def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
     """Cell forces fe (ncell, 18) and, if want_k, stiffnesses ke (ncell, 18, 18), in place.
@@ -51,25 +104,8 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
         # pass 1: deformation gradient (F00, F01, F10, F11, F22) and the cell's volume
         v = 0.0
         for q in range(nqp):
-            a = 1.0
-            b = 0.0
-            c = 0.0
-            d = 1.0
-            ur = 0.0
-            for n in range(9):
-                k = conn[e, n]
-                g0 = dhdX[e, q, n, 0]
-                g1 = dhdX[e, q, n, 1]
-                a += u[k, 0] * g0
-                b += u[k, 0] * g1
-                c += u[k, 1] * g0
-                d += u[k, 1] * g1
-                ur += u[k, 1] * h[q, n]
-            fq[q, 0] = a
-            fq[q, 1] = b
-            fq[q, 2] = c
-            fq[q, 3] = d
-            fq[q, 4] = 1.0 + ur / R[e, q]
+            gradient(u, conn, dhdX, h, R, e, q, fq[q])
+            a, b, c, d = fq[q, 0], fq[q, 1], fq[q, 2], fq[q, 3]
             J = (a * d - b * c) * fq[q, 4]
             if not J > 0.0:
                 return np.nan
@@ -124,25 +160,7 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
                 fe[e, j] += s * w
                 hv[j] += t * w
             if want_k:
-                # d2W/df2 of G/2 (J^-2/3 I1 - 3) + p J at fixed p
-                for i in range(5):
-                    for j in range(5):
-                        C[i, j] = 0.5 * mu * (g2 * I1 * Jf[i] * Jf[j]
-                                              + 2.0 * g1 * (f[i] * Jf[j] + Jf[i] * f[j]))
-                    C[i, i] += mu * g
-                cq = 0.5 * mu * g1 * I1 + p  # times d2J/df2
-                C[0, 3] += cq * ee
-                C[3, 0] += cq * ee
-                C[0, 4] += cq * d
-                C[4, 0] += cq * d
-                C[1, 2] -= cq * ee
-                C[2, 1] -= cq * ee
-                C[1, 4] -= cq * c
-                C[4, 1] -= cq * c
-                C[2, 4] -= cq * b
-                C[4, 2] -= cq * b
-                C[3, 4] += cq * a
-                C[4, 3] += cq * a
+                material_hessian(f, Jf, I1, g, g1, g2, mu, p, C)
                 for i in range(5):
                     for j in range(18):
                         s = 0.0
@@ -169,25 +187,15 @@ def max_log_strain(u, conn, dhdX, h, R):
     (the in-plane stretches and the hoop stretch) at nodal displacements u (nnode, 2)."""
     ncell, nqp = R.shape
     best = 0.0
+    f = np.empty(5)
     for e in range(ncell):
         for q in range(nqp):
-            a = 1.0
-            b = 0.0
-            c = 0.0
-            d = 1.0
-            ur = 0.0
-            for n in range(9):
-                k = conn[e, n]
-                a += u[k, 0] * dhdX[e, q, n, 0]
-                b += u[k, 0] * dhdX[e, q, n, 1]
-                c += u[k, 1] * dhdX[e, q, n, 0]
-                d += u[k, 1] * dhdX[e, q, n, 1]
-                ur += u[k, 1] * h[q, n]
+            gradient(u, conn, dhdX, h, R, e, q, f)
+            a, b, c, d = f[0], f[1], f[2], f[3]
             tr = a * a + b * b + c * c + d * d
             det = a * d - b * c
             lam2 = 0.5 * (tr + math.sqrt(max(tr * tr - 4.0 * det * det, 0.0)))
-            hoop = 1.0 + ur / R[e, q]
-            best = max(best, 0.5 * math.log(lam2), math.log(max(hoop, 1e-300)))
+            best = max(best, 0.5 * math.log(lam2), math.log(max(f[4], 1e-300)))
     return best
 
 

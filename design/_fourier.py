@@ -28,7 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numba import njit
 
-from ._axisym import _WXI, _XI, _pattern, scatter
+from ._axisym import _WXI, _XI, _pattern, gradient, material_hessian, scatter
 
 
 @njit(cache=True)
@@ -47,23 +47,8 @@ def mode_cells(u, conn, dhdX, h, R, dA, V, mu, bulk, nm, ke):
     for e in range(ncell):
         v = 0.0
         for q in range(nqp):
-            a = 1.0
-            b = 0.0
-            c = 0.0
-            d = 1.0
-            ur = 0.0
-            for n in range(9):
-                k = conn[e, n]
-                a += u[k, 0] * dhdX[e, q, n, 0]
-                b += u[k, 0] * dhdX[e, q, n, 1]
-                c += u[k, 1] * dhdX[e, q, n, 0]
-                d += u[k, 1] * dhdX[e, q, n, 1]
-                ur += u[k, 1] * h[q, n]
-            fq[q, 0] = a
-            fq[q, 1] = b
-            fq[q, 2] = c
-            fq[q, 3] = d
-            fq[q, 4] = 1.0 + ur / R[e, q]
+            gradient(u, conn, dhdX, h, R, e, q, fq[q])
+            a, b, c, d = fq[q, 0], fq[q, 1], fq[q, 2], fq[q, 3]
             J = (a * d - b * c) * fq[q, 4]
             if not J > 0.0:
                 return False
@@ -84,25 +69,8 @@ def mode_cells(u, conn, dhdX, h, R, dA, V, mu, bulk, nm, ke):
             g1 = -2.0 / 3.0 * g / J
             g2 = 10.0 / 9.0 * g / (J * J)
             w = 0.5 * dA[e, q]  # dA = 2 pi R dR dZ; the turn's integral of cos^2 is pi
-            # the axisymmetric block: d2/df2 of G/2 (J^-2/3 I1 - 3) + p J (as in cells())
-            for i in range(5):
-                for j in range(5):
-                    C[i, j] = 0.5 * mu * (g2 * I1 * Jf[i] * Jf[j]
-                                          + 2.0 * g1 * (f[i] * Jf[j] + Jf[i] * f[j]))
-                C[i, i] += mu * g
-            cq = 0.5 * mu * g1 * I1 + p
-            C[0, 3] += cq * ee
-            C[3, 0] += cq * ee
-            C[0, 4] += cq * d
-            C[4, 0] += cq * d
-            C[1, 2] -= cq * ee
-            C[2, 1] -= cq * ee
-            C[1, 4] -= cq * c
-            C[4, 1] -= cq * c
-            C[2, 4] -= cq * b
-            C[4, 2] -= cq * b
-            C[3, 4] += cq * a
-            C[4, 3] += cq * a
+            # the axisymmetric block, as in cells()
+            cq = material_hessian(f, Jf, I1, g, g1, g2, mu, p, C)
             # the out-of-plane block (F_rPhi, F_zPhi, F_phiR, F_phiZ): they and their cofactors
             # vanish in the axisymmetric state, so only G J^-2/3 I and cq d2J/dF2 remain
             for i in range(4):
