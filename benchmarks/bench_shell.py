@@ -6,8 +6,8 @@ next coarser mesh is the error estimate, and the default mesh is the coarsest wh
 refinement changes p_max by less than 1 %. The same meshes through whole cycles show what the
 deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
 p_min is"). Then one whole cycle (both strokes, every snap) at
-the default mesh, with the compiled kernel and with felupe evaluating the same equations, in
-the same run: the ratio is the kernel's speed-up. Between the two, one factorisation of the
+the default mesh, with the compiled kernel (factorised by LDL^T, then by LU) and with felupe
+evaluating the same equations, in the same run: the ratios are the speed-ups. Between the two, one factorisation of the
 whole stiffness against the condensed one.
 
     ./dev bench bench_shell
@@ -44,17 +44,20 @@ def main() -> None:
     cycle_mesh_study(g)
     factorisations(g)
     times = {}
-    for backend in ("compiled", "felupe"):
+    for name, kw in (("compiled, LDL^T", {}),
+                     ("compiled, LU", {"linear_solver": "superlu"}),
+                     ("felupe", {"backend": "felupe"})):
         t0 = time.perf_counter()
-        c = simulate(ShellModel(g, n_thick=DEFAULT_MESH, backend=backend))
-        times[backend] = time.perf_counter() - t0
+        c = simulate(ShellModel(g, n_thick=DEFAULT_MESH, **kw))
+        times[name] = time.perf_counter() - t0
         r = thresholds(c)
         pmin = "none" if r["p_min_over_g"] is None else f"{r['p_min_over_g']:.4f}"
-        print(f"\nwhole cycle, {DEFAULT_MESH} across, {backend}: {times[backend]:.1f} s, "
+        print(f"\nwhole cycle, {DEFAULT_MESH} across, {name}: {times[name]:.1f} s, "
               f"{c.steps} steps, {c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, "
               f"p_min/G {pmin}, closure error {c.closure_error:.1e}")
-    print(f"\ncompiled kernel (condensed) against felupe, same path: "
-          f"{times['felupe'] / times['compiled']:.1f}x faster")
+    base = times["compiled, LDL^T"]
+    print(f"\nsame path: LDL^T {times['compiled, LU'] / base:.2f}x faster than LU; "
+          f"compiled (condensed, LDL^T) {times['felupe'] / base:.1f}x faster than felupe")
 
 
 def cycle_mesh_study(g: Geometry) -> None:
@@ -76,20 +79,24 @@ def cycle_mesh_study(g: Geometry) -> None:
 
 
 def factorisations(g: Geometry, repeat: int = 20) -> None:
-    """One sparse LU of the whole stiffness against the condensed one (cell centre nodes
-    eliminated), at the default mesh, best of ``repeat``."""
+    """One sparse LU (SuperLU) of the whole stiffness against the condensed one (cell centre
+    nodes eliminated), and the condensed one's LU against its LDL^T (qdldl, symbolic analysis
+    reused), at the default mesh, best of ``repeat``."""
     import numpy as np
 
-    from snapbench.design.shell import _factor
+    from snapbench.design.shell import _LU
 
     m = ShellModel(g, n_thick=DEFAULT_MESH)
     x = np.zeros(m.n)
-    full, reduced = m.tangent(x, 0.0)[0], m.linearise(x, 0.0).K
+    L = m.linearise(x, 0.0)
+    full, reduced = m.tangent(x, 0.0)[0], L.K
     best = {}
-    for name, K in (("whole", full), ("condensed", reduced)):
-        best[name] = min(_timed(_factor, K) for _ in range(repeat))
+    for name, f, K in (("whole", _LU, full), ("condensed", _LU, reduced),
+                       ("ldl", lambda K: L.factor(), reduced)):
+        best[name] = min(_timed(f, K) for _ in range(repeat))
     print(f"\nfactorisation at {DEFAULT_MESH} across: whole {full.shape[0]} dofs, condensed "
-          f"{reduced.shape[0]}: condensed {best['whole'] / best['condensed']:.1f}x faster")
+          f"{reduced.shape[0]}: condensed {best['whole'] / best['condensed']:.1f}x faster; "
+          f"LDL^T of the condensed one {best['condensed'] / best['ldl']:.1f}x faster than its LU")
 
 
 def _timed(f, *args) -> float:

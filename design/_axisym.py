@@ -334,8 +334,17 @@ class Compiled:
         self.fc = np.empty((ncell, 2))
         indices, indptr = self._pattern_r
         # where each row's diagonal sits in the CSR data (the snaps add their inertia there)
-        keys = np.repeat(np.arange(nb), np.diff(indptr)) * nb + indices
+        rows = np.repeat(np.arange(nb), np.diff(indptr))
+        keys = rows * nb + indices
         self.diag_r = np.searchsorted(keys, np.arange(nb) * (nb + 1))
+        # the reduced stiffness is symmetric: its CSR entries with column <= row, read as CSC,
+        # are its upper triangle, which is all the LDL^T factorisation takes
+        self.tri_r = np.flatnonzero(indices <= rows)
+        self._pattern_tri = (indices[self.tri_r].copy(),
+                             np.r_[0, np.cumsum(np.bincount(rows[self.tri_r], minlength=nb))]
+                             .astype(np.int32))
+        self._ldl = None  # qdldl solver: ordering and elimination tree, kept for the pattern
+        self.ldl_generation = 0
 
     def evaluate(self, u_full: np.ndarray, want_k: bool) -> float:
         """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
@@ -475,7 +484,8 @@ class Condensed:
     snap) at one state, with the cells' centre nodes condensed out. :meth:`full` expands a
     correction of the reduced dofs to all free dofs."""
 
-    def __init__(self, c: Compiled, u_full, p, shift=None, force=None):
+    def __init__(self, c: Compiled, u_full, p, shift=None, force=None, ldl=True):
+        self.ldl = ldl  # factorise by LDL^T (else the caller's LU)
         ncell = c.conn.shape[0]
         c.evaluate(u_full, True)
         c.cavity(u_full, True)
@@ -494,12 +504,17 @@ class Condensed:
             data[c.diag_r] += shift[b]
         indices, indptr = c._pattern_r
         self.K = c._sp.csr_matrix((data, indices, indptr), shape=(c.nb, c.nb))
+        self._data = data
         r = np.empty(c.nb)
         scatter(c.fe_r.ravel(), c.fe_r_index, r)
         self.r = r - p * g[b] + (0.0 if force is None else force[b])
         self.g = g[b]
         self.c = c
         self.kcc_inv, self.kcb, self.fc = c.kcc_inv.copy(), c.kcb.copy(), c.fc.copy()
+
+    def factor(self):
+        """LDL^T factorisation of the reduced stiffness (see :class:`SymmetricFactor`)."""
+        return SymmetricFactor(self.c, self._data)
 
     def row(self, cu, r, with_residual=True):
         """A constraint row c.du = r of the full system on the reduced dofs: the centre part
@@ -516,3 +531,36 @@ class Condensed:
         du[c.cen_free.ravel()] = recover(du_b, c.b_local, self.kcc_inv, self.kcb, self.fc,
                                          with_residual).ravel()
         return du
+
+
+class SymmetricFactor:
+    """K = L D L^T of the reduced stiffness by qdldl, without pivoting. The fill-reducing
+    ordering and elimination tree depend on the sparsity pattern alone, so they are computed
+    once per model and each factorisation is numeric only: 2.2x faster than SuperLU's LU
+    here (benchmarks/bench_shell.py). The sign of det K is that of prod D.
+
+    The model keeps one qdldl solver, so a factorisation is valid until the next one of the
+    same model: :meth:`solve` refuses a stale one rather than solving with the wrong matrix.
+    Without pivoting a factorisation of an indefinite K can be inaccurate or fail; callers
+    check their solves (``shell._Bordered``) and fall back to SuperLU.
+    """
+
+    def __init__(self, c: Compiled, data: np.ndarray):
+        import qdldl
+
+        U = c._sp.csc_matrix((data[c.tri_r], *c._pattern_tri), shape=(c.nb, c.nb))
+        if c._ldl is None:
+            c._ldl = qdldl.Solver(U, upper=True)
+        else:
+            c._ldl.update(U, upper=True)
+        c.ldl_generation += 1
+        self.c, self.generation = c, c.ldl_generation
+        d = c._ldl.factors()[1]
+        self.sign = -1 if np.count_nonzero(d < 0) % 2 else 1
+        if not np.all(np.isfinite(d)):
+            raise RuntimeError("LDL^T factorisation broke down (a zero pivot)")
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.generation != self.c.ldl_generation:
+            raise RuntimeError("stale factorisation: the model has factorised since")
+        return self.c._ldl.solve(b)

@@ -92,7 +92,9 @@ class ShellModel:
 
     def __init__(self, g: Geometry, material: Material = Material(), *,
                  n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
-                 backend: str = "auto"):
+                 backend: str = "auto", linear_solver: str = "qdldl"):
+        """``linear_solver``: "qdldl" (LDL^T of the condensed stiffness, compiled backend) or
+        "superlu" (LU; the baseline benchmarks compare against)."""
         import felupe as fem
 
         self.g, self.material = g, material
@@ -135,6 +137,9 @@ class ShellModel:
             raise GeometryError("the compiled backend evaluates neo-Hooke only; "
                                 "use backend='felupe' for Ogden")
         self.backend = backend
+        if linear_solver not in ("qdldl", "superlu"):
+            raise GeometryError(f"unknown linear solver {linear_solver!r}: qdldl or superlu")
+        self.linear_solver = linear_solver
         # the same equations, evaluated in one compiled pass (design/_axisym.py)
         self._c = Compiled(self)
 
@@ -203,7 +208,8 @@ class ShellModel:
         the stiffness's diagonal (free dofs): condensed (cell centre nodes eliminated) for the
         compiled backend, whole for felupe's."""
         if self.backend == "compiled":
-            return Condensed(self._c, self._put(x), p, shift, force)
+            return Condensed(self._c, self._put(x), p, shift, force,
+                             ldl=self.linear_solver == "qdldl")
         return _Whole(self, x, p, shift, force)
 
     def volume(self, x: np.ndarray | None = None) -> float:
@@ -252,29 +258,49 @@ def _newton_step(L, c, r1: float, r2: float, residual: bool = True):
     Returns (du on the free dofs, dp, dv, stability): the full system's Newton step and a
     function giving the sign of its determinant (computed when asked: it costs a copy of U)."""
     cu, r2 = L.row(c[:-2], r2, residual)
-    B = _Bordered(L.K, -L.g, L.g, np.r_[cu, c[-2:]])
+    B = _Bordered(L, -L.g, L.g, np.r_[cu, c[-2:]])
     nb = L.K.shape[0]
     sol = B.solve(np.r_[-L.r if residual else np.zeros(nb), r1, r2])
     return L.full(sol[:nb], residual), sol[nb], sol[nb + 1], lambda: B.sign() * L.sign_c
 
 
-def _factor(K):
+class _LU:
     """Sparse LU of a stiffness matrix: symmetric mode (minimum degree on K + K^T, diagonal
     pivots), twice as fast as the general ordering here; the general one where it fails.
     Newton's convergence test is on the nonlinear residual, so a less accurate factor can
-    only cost iterations, never a wrong equilibrium."""
-    Kc = K.tocsc()
-    try:
-        return spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                         options={"SymmetricMode": True})
-    except RuntimeError:
-        return spla.splu(Kc)
+    only cost iterations, never a wrong equilibrium. ``sign``: the sign of det K."""
+
+    def __init__(self, K):
+        Kc = K.tocsc()
+        try:
+            self.lu = spla.splu(Kc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                options={"SymmetricMode": True})
+        except RuntimeError:
+            self.lu = spla.splu(Kc)
+        lu = self.lu
+        self.sign = int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r)
+                        * parity(lu.perm_c))
+
+    def solve(self, b):
+        return self.lu.solve(b)
+
+
+def _factor(L):
+    """A factorisation of L.K with ``solve`` and ``sign``: the linearisation's own (LDL^T of
+    the condensed stiffness, design/_axisym.py) where it has one and it solves accurately,
+    else SuperLU's LU."""
+    if getattr(L, "ldl", False):
+        try:
+            return L.factor()
+        except RuntimeError:
+            pass
+    return _LU(L.K)
 
 
 class _Bordered:
-    """Solver for [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs.
+    """Solver for [[K, fp, 0], [g, 0, -1], [c_u, c_p, c_v]] [du, dp, dv] = rhs, K = L.K.
 
-    K is factorised once (sparse LU) and the two border rows are eliminated (Keller's bordering
+    K is factorised once and the two border rows are eliminated (Keller's bordering
     algorithm), so one factorisation serves several right-hand sides. K alone is singular only
     exactly at a pressure extremum; there the full bordered matrix is factorised instead.
 
@@ -283,13 +309,17 @@ class _Bordered:
     eigenvalue of it crosses zero: at a turning point in volume or at a bifurcation.
     """
 
-    def __init__(self, K, fp, g, c):
+    def __init__(self, L, fp, g, c):
+        K = L.K
         n = self.n = K.shape[0]
         self.fp, self.g, self.c = fp, g, c
         self.lu = self.full = None
         try:
-            self.lu = _factor(K)
+            self.lu = _factor(L)
             self.a = self.lu.solve(fp)
+            if not isinstance(self.lu, _LU) and not self._accurate(K, self.a, fp):
+                self.lu = _LU(K)  # the unpivoted LDL^T lost accuracy: pivot
+                self.a = self.lu.solve(fp)
             ga, ca = g @ self.a, c[:n] @ self.a
             self._ga = ga
             self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
@@ -304,13 +334,16 @@ class _Bordered:
                           sp.csr_matrix([[c[n + 1]]])]], format="csc")
             self.full = spla.splu(A)
 
+    @staticmethod
+    def _accurate(K, x, b) -> bool:
+        """Is x a solution of K x = b to 1e-8 relative (one product)?"""
+        return bool(np.linalg.norm(K @ x - b) <= 1e-8 * np.linalg.norm(b))
+
     def sign(self) -> int:
         """Sign of det [[K, fp], [g, 0]]: +1 where the volume-controlled state is stable."""
         if self.lu is None:
             return 0
-        lu = self.lu
-        return int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r) * parity(lu.perm_c)
-                   * np.sign(-self._ga))
+        return int(self.lu.sign * np.sign(-self._ga))
 
     def solve(self, rhs):
         if self.full is not None:

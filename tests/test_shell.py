@@ -93,6 +93,32 @@ def test_condensed_newton_step_is_the_full_one():
         assert a[3]() == b[3]()
 
 
+def test_ldl_factorisation_solves_and_signs_as_lu_does():
+    # LDL^T without pivoting, reused symbolic analysis: the same solutions and det sign as
+    # SuperLU on definite and indefinite stiffnesses, and a stale factor is refused
+    from snapbench.design.shell import _LU
+
+    m = ShellModel(Geometry(46, 1.44), n_thick=2)
+    rng = np.random.default_rng(5)
+    x = rng.normal(0, 0.02, m.n)
+    K0 = m.linearise(x, 0.0).K
+    lowest = np.sort(np.linalg.eigvalsh(K0.toarray()))
+    counts = set()
+    for cut in (lowest[0] - 1.0, lowest[2] + 1e-3, lowest[5] + 1e-3):
+        L = m.linearise(x, 0.0, shift=np.full(m.n, -cut))
+        k = int(np.count_nonzero(np.linalg.eigvalsh(L.K.toarray()) < 0))
+        counts.add(k)
+        ldl, lu = L.factor(), _LU(L.K)
+        b = rng.normal(size=L.K.shape[0])
+        assert np.abs(ldl.solve(b) - lu.solve(b)).max() < 1e-8 * np.abs(lu.solve(b)).max()
+        assert ldl.sign == lu.sign == (-1) ** k
+    assert len({k % 2 for k in counts}) == 2 and 0 in counts
+    first = m.linearise(x, 0.0).factor()
+    m.linearise(x, 0.01).factor()
+    with pytest.raises(RuntimeError, match="stale"):
+        first.solve(b)
+
+
 def test_unloaded_state_is_stable():
     from snapbench.design.shell import _newton_step
 
