@@ -555,12 +555,24 @@ class SymmetricFactor:
             c._ldl.update(U, upper=True)
         c.ldl_generation += 1
         self.c, self.generation = c, c.ldl_generation
-        d = c._ldl.factors()[1]
-        self.sign = -1 if np.count_nonzero(d < 0) % 2 else 1
-        if not np.all(np.isfinite(d)):
-            raise RuntimeError("LDL^T factorisation broke down (a zero pivot)")
+        self._sign = None
+
+    @property
+    def sign(self) -> int:
+        """Sign of det K (read off D when first asked: that costs a copy of L)."""
+        if self._sign is None:
+            self._check()
+            d = self.c._ldl.factors()[1]
+            self._sign = -1 if np.count_nonzero(d < 0) % 2 else 1
+        return self._sign
 
     def solve(self, b: np.ndarray) -> np.ndarray:
+        self._check()
+        x = self.c._ldl.solve(b)
+        if not np.all(np.isfinite(x)):
+            raise RuntimeError("LDL^T factorisation broke down (a zero pivot)")
+        return x
+
+    def _check(self):
         if self.generation != self.c.ldl_generation:
             raise RuntimeError("stale factorisation: the model has factorised since")
-        return self.c._ldl.solve(b)

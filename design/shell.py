@@ -277,24 +277,31 @@ class _LU:
                                 options={"SymmetricMode": True})
         except RuntimeError:
             self.lu = spla.splu(Kc)
+
+    @property
+    def sign(self) -> int:
+        """Sign of det K (computed when asked: it costs a copy of U)."""
         lu = self.lu
-        self.sign = int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r)
-                        * parity(lu.perm_c))
+        return int(np.prod(np.sign(lu.U.diagonal())) * parity(lu.perm_r) * parity(lu.perm_c))
 
     def solve(self, b):
         return self.lu.solve(b)
 
 
-def _factor(L):
-    """A factorisation of L.K with ``solve`` and ``sign``: the linearisation's own (LDL^T of
-    the condensed stiffness, design/_axisym.py) where it has one and it solves accurately,
-    else SuperLU's LU."""
+def _factor_solve(L, b):
+    """(a factorisation of L.K with ``solve`` and ``sign``, L.K^-1 b): the linearisation's
+    own LDL^T of the condensed stiffness (design/_axisym.py) where it has one and it solves
+    to 1e-8 relative, else SuperLU's LU (raises RuntimeError where K is exactly singular)."""
     if getattr(L, "ldl", False):
         try:
-            return L.factor()
+            f = L.factor()
+            x = f.solve(b)
+            if np.linalg.norm(L.K @ x - b) <= 1e-8 * np.linalg.norm(b):
+                return f, x
         except RuntimeError:
-            pass
-    return _LU(L.K)
+            pass  # no pivoting: a zero or tiny pivot broke it down
+    f = _LU(L.K)
+    return f, f.solve(b)
 
 
 class _Bordered:
@@ -315,11 +322,7 @@ class _Bordered:
         self.fp, self.g, self.c = fp, g, c
         self.lu = self.full = None
         try:
-            self.lu = _factor(L)
-            self.a = self.lu.solve(fp)
-            if not isinstance(self.lu, _LU) and not self._accurate(K, self.a, fp):
-                self.lu = _LU(K)  # the unpivoted LDL^T lost accuracy: pivot
-                self.a = self.lu.solve(fp)
+            self.lu, self.a = _factor_solve(L, fp)
             ga, ca = g @ self.a, c[:n] @ self.a
             self._ga = ga
             self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
@@ -333,11 +336,6 @@ class _Bordered:
                          [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
                           sp.csr_matrix([[c[n + 1]]])]], format="csc")
             self.full = spla.splu(A)
-
-    @staticmethod
-    def _accurate(K, x, b) -> bool:
-        """Is x a solution of K x = b to 1e-8 relative (one product)?"""
-        return bool(np.linalg.norm(K @ x - b) <= 1e-8 * np.linalg.norm(b))
 
     def sign(self) -> int:
         """Sign of det [[K, fp], [g, 0]]: +1 where the volume-controlled state is stable."""
