@@ -80,7 +80,7 @@ def material_hessian(f, Jf, I1, g, g1, g2, mu, p, C):
     return cq
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
 def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
     """Cell forces fe (ncell, 18) and, if want_k, stiffnesses ke (ncell, 18, 18), in place.
 
@@ -95,8 +95,11 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
     Jf = np.empty(5)
     P = np.empty(5)
     C = np.empty((5, 5))
-    B = np.empty((5, 18))
+    b0 = np.empty(9)
+    b1 = np.empty(9)
+    b2 = np.empty(9)
     D = np.empty((5, 18))
+    kl = np.empty((18, 18))
     hv = np.empty(18)
     fq = np.empty((nqp, 5))
     energy = 0.0
@@ -118,7 +121,7 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
         if want_k:
             for i in range(18):
                 for j in range(18):
-                    ke[e, i, j] = 0.0
+                    kl[i, j] = 0.0
         # pass 2: forces, the cell's dJ vector and the stiffness
         for q in range(nqp):
             for i in range(5):
@@ -139,45 +142,37 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
             energy += 0.5 * mu * (g * I1 - 3.0) * w
             for i in range(5):
                 P[i] = 0.5 * mu * (g1 * I1 * Jf[i] + 2.0 * g * f[i]) + p * Jf[i]
-            # B maps the cell dofs (node n, component k -> 2 n + k) to the five components
-            for i in range(5):
-                for j in range(18):
-                    B[i, j] = 0.0
+            # B maps the cell dofs (node n, component k -> 2 n + k) to the five components;
+            # it is sparse (an axial dof feeds f0, f1; a radial one f2, f3, f4), so it is
+            # kept as its three nonzero rows of node values
             for n in range(9):
-                g0 = dhdX[e, q, n, 0]
-                gg = dhdX[e, q, n, 1]
-                B[0, 2 * n] = g0
-                B[1, 2 * n] = gg
-                B[2, 2 * n + 1] = g0
-                B[3, 2 * n + 1] = gg
-                B[4, 2 * n + 1] = h[q, n] / R[e, q]
-            for j in range(18):
-                s = 0.0
-                t = 0.0
-                for i in range(5):
-                    s += P[i] * B[i, j]
-                    t += Jf[i] * B[i, j]
-                fe[e, j] += s * w
-                hv[j] += t * w
+                b0[n] = dhdX[e, q, n, 0]
+                b1[n] = dhdX[e, q, n, 1]
+                b2[n] = h[q, n] / R[e, q]
+            for n in range(9):
+                fe[e, 2 * n] += (P[0] * b0[n] + P[1] * b1[n]) * w
+                fe[e, 2 * n + 1] += (P[2] * b0[n] + P[3] * b1[n] + P[4] * b2[n]) * w
+                hv[2 * n] += (Jf[0] * b0[n] + Jf[1] * b1[n]) * w
+                hv[2 * n + 1] += (Jf[2] * b0[n] + Jf[3] * b1[n] + Jf[4] * b2[n]) * w
             if want_k:
                 material_hessian(f, Jf, I1, g, g1, g2, mu, p, C)
-                for i in range(5):
+                # D = C B w, column by column
+                for n in range(9):
+                    for i in range(5):
+                        D[i, 2 * n] = (C[i, 0] * b0[n] + C[i, 1] * b1[n]) * w
+                        D[i, 2 * n + 1] = (C[i, 2] * b0[n] + C[i, 3] * b1[n]
+                                           + C[i, 4] * b2[n]) * w
+                # ke += B^T D
+                for m in range(9):
+                    x0, x1, x2 = b0[m], b1[m], b2[m]
                     for j in range(18):
-                        s = 0.0
-                        for k in range(5):
-                            s += C[i, k] * B[k, j]
-                        D[i, j] = s * w
-                for i in range(18):
-                    for j in range(18):
-                        s = 0.0
-                        for k in range(5):
-                            s += B[k, i] * D[k, j]
-                        ke[e, i, j] += s
+                        kl[2 * m, j] += x0 * D[0, j] + x1 * D[1, j]
+                        kl[2 * m + 1, j] += x0 * D[2, j] + x1 * D[3, j] + x2 * D[4, j]
         if want_k:
             kv = bulk / V[e]
             for i in range(18):
                 for j in range(18):
-                    ke[e, i, j] += kv * hv[i] * hv[j]
+                    ke[e, i, j] = kl[i, j] + kv * hv[i] * hv[j]
     return energy
 
 
