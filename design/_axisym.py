@@ -450,6 +450,19 @@ def recover(du_b, b_local, kcc_inv, kcb, fc, with_residual):
 
 
 @njit(cache=True)
+def csr_matvec(data, indices, indptr, x):
+    """y = A x for A in CSR arrays."""
+    n = indptr.size - 1
+    y = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            s += data[k] * x[indices[k]]
+        y[i] = s
+    return y
+
+
+@njit(cache=True)
 def reduce_row(cu, b_free, cen_free, b_local, kcc_inv, kcb, fc, with_residual):
     """(c_b', shift): c.du = c_b.du_b + c_c.du_c with du_c = -K_cc^-1 (f_c + K_cb du_b), so
     c_b' = c_b - K_bc K_cc^-T c_c and the right-hand side gains c_c K_cc^-1 f_c."""
@@ -497,15 +510,27 @@ class Condensed:
         b = c.b_free
         if shift is not None:
             data[c.diag_r] += shift[b]
-        indices, indptr = c._pattern_r
-        self.K = c._sp.csr_matrix((data, indices, indptr), shape=(c.nb, c.nb))
         self._data = data
+        self._K = None
         r = np.empty(c.nb)
         scatter(c.fe_r.ravel(), c.fe_r_index, r)
         self.r = r - p * g[b] + (0.0 if force is None else force[b])
         self.g = g[b]
         self.c = c
         self.kcc_inv, self.kcb, self.fc = c.kcc_inv.copy(), c.kcb.copy(), c.fc.copy()
+
+    @property
+    def K(self):
+        """The reduced stiffness (CSR; built when first asked)."""
+        if self._K is None:
+            c = self.c
+            self._K = c._sp.csr_matrix((self._data, *c._pattern_r), shape=(c.nb, c.nb))
+        return self._K
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        """K x without building K."""
+        indices, indptr = self.c._pattern_r
+        return csr_matvec(self._data, indices, indptr, x)
 
     def factor(self):
         """LDL^T factorisation of the reduced stiffness (see :class:`SymmetricFactor`)."""
@@ -543,11 +568,13 @@ class SymmetricFactor:
     def __init__(self, c: Compiled, data: np.ndarray):
         import qdldl
 
-        U = c._sp.csc_matrix((data[c.tri_r], *c._pattern_tri), shape=(c.nb, c.nb))
         if c._ldl is None:
-            c._ldl = qdldl.Solver(U, upper=True)
+            c._upper = c._sp.csc_matrix((data[c.tri_r], *c._pattern_tri), shape=(c.nb, c.nb))
+            c._ldl = qdldl.Solver(c._upper, upper=True)
         else:
-            c._ldl.update(U, upper=True)
+            # qdldl copies the values in, so one matrix object serves every factorisation
+            np.take(data, c.tri_r, out=c._upper.data)
+            c._ldl.update(c._upper, upper=True)
         c.ldl_generation += 1
         self.c, self.generation = c, c.ldl_generation
         self._sign = None

@@ -259,7 +259,7 @@ def _newton_step(L, c, r1: float, r2: float, residual: bool = True):
     function giving the sign of its determinant (computed when asked: it costs a copy of U)."""
     cu, r2 = L.row(c[:-2], r2, residual)
     B = _Bordered(L, -L.g, L.g, np.r_[cu, c[-2:]])
-    nb = L.K.shape[0]
+    nb = L.g.size
     sol = B.solve(np.r_[-L.r if residual else np.zeros(nb), r1, r2])
     return L.full(sol[:nb], residual), sol[nb], sol[nb + 1], lambda: B.sign() * L.sign_c
 
@@ -296,7 +296,7 @@ def _factor_solve(L, b):
         try:
             f = L.factor()
             x = f.solve(b)
-            if np.linalg.norm(L.K @ x - b) <= 1e-8 * np.linalg.norm(b):
+            if np.linalg.norm(L.matvec(x) - b) <= 1e-8 * np.linalg.norm(b):
                 return f, x
         except RuntimeError:
             pass  # no pivoting: a zero or tiny pivot broke it down
@@ -317,21 +317,22 @@ class _Bordered:
     """
 
     def __init__(self, L, fp, g, c):
-        K = L.K
-        n = self.n = K.shape[0]
+        n = self.n = fp.size
         self.fp, self.g, self.c = fp, g, c
         self.lu = self.full = None
         try:
             self.lu, self.a = _factor_solve(L, fp)
             ga, ca = g @ self.a, c[:n] @ self.a
             self._ga = ga
-            self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
-            if not (np.all(np.isfinite(self.a)) and np.linalg.cond(self.M) < 1e12):
+            M = self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
+            # |det| / |M|_F^2 bounds 1 / cond(M) within a factor of 2 (2 x 2)
+            if not (np.all(np.isfinite(self.a))
+                    and abs(np.linalg.det(M)) > 1e-12 * float((M * M).sum())):
                 self.lu = None
         except RuntimeError:  # K exactly singular
             self.lu = None
         if self.lu is None:
-            A = sp.bmat([[K, sp.csr_matrix(fp[:, None]), None],
+            A = sp.bmat([[L.K, sp.csr_matrix(fp[:, None]), None],
                          [sp.csr_matrix(g[None, :]), None, sp.csr_matrix([[-1.0]])],
                          [sp.csr_matrix(c[None, :n]), sp.csr_matrix([[c[n]]]),
                           sp.csr_matrix([[c[n + 1]]])]], format="csc")
