@@ -6,9 +6,10 @@ next coarser mesh is the error estimate, and the default mesh is the coarsest wh
 refinement changes p_max by less than 1 %. The same meshes through whole cycles show what the
 deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
 p_min is"). Then one whole cycle (both strokes, every snap) at
-the default mesh, with the compiled kernel (factorised by LDL^T, then by LU) and with felupe
-evaluating the same equations, in the same run: the ratios are the speed-ups. Between the two, one factorisation of the
-whole stiffness against the condensed one.
+the default mesh: the compiled kernel on every core, then on one thread, then factorised by LU
+instead of LDL^T, and felupe evaluating the same equations, in the same run; the ratios are
+the speed-ups. Before them, one factorisation of the whole stiffness against the condensed
+one, and the condensed one's LU against its LDL^T.
 
     ./dev bench bench_shell
 """
@@ -43,10 +44,15 @@ def main() -> None:
         prev = row[0]
     cycle_mesh_study(g)
     factorisations(g)
+    import numba
+
+    cores = numba.get_num_threads()
     times = {}
-    for name, kw in (("compiled, LDL^T", {}),
-                     ("compiled, LU", {"linear_solver": "superlu"}),
-                     ("felupe", {"backend": "felupe"})):
+    for name, kw, threads in (("compiled, LDL^T", {}, cores),
+                              ("compiled, LDL^T, one thread", {}, 1),
+                              ("compiled, LU, one thread", {"linear_solver": "superlu"}, 1),
+                              ("felupe", {"backend": "felupe"}, 1)):
+        numba.set_num_threads(threads)
         t0 = time.perf_counter()
         c = simulate(ShellModel(g, n_thick=DEFAULT_MESH, **kw))
         times[name] = time.perf_counter() - t0
@@ -55,9 +61,11 @@ def main() -> None:
         print(f"\nwhole cycle, {DEFAULT_MESH} across, {name}: {times[name]:.1f} s, "
               f"{c.steps} steps, {c.newton} iterations; p_max/G {r['p_max_over_g']:.4f}, "
               f"p_min/G {pmin}, closure error {c.closure_error:.1e}")
-    base = times["compiled, LDL^T"]
-    print(f"\nsame path: LDL^T {times['compiled, LU'] / base:.2f}x faster than LU; "
-          f"compiled (condensed, LDL^T) {times['felupe'] / base:.1f}x faster than felupe")
+    one = times["compiled, LDL^T, one thread"]
+    print(f"\nsame path: the cell kernel on {cores} threads "
+          f"{one / times['compiled, LDL^T']:.2f}x faster than on one; on one thread, LDL^T "
+          f"{times['compiled, LU, one thread'] / one:.2f}x faster than LU, and compiled "
+          f"(condensed, LDL^T) {times['felupe'] / one:.1f}x faster than felupe")
 
 
 def cycle_mesh_study(g: Geometry) -> None:

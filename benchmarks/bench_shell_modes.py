@@ -16,6 +16,8 @@ import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
 
+from snapbench.design.study import single_threaded
+
 from bench_shell_published import PUBLISHED
 
 MODES = (1, 2, 3, 4)
@@ -55,7 +57,7 @@ def where(r, name):
 
 
 def main() -> None:
-    with ProcessPoolExecutor(2) as pool:
+    with ProcessPoolExecutor(2, initializer=single_threaded) as pool:
         results = list(pool.map(both, PUBLISHED))
         deep = list(pool.map(high_n, (4, 6)))
     print(f"Part 1: default mesh, modes {MODES[0]}..{MODES[-1]}")

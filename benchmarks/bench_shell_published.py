@@ -15,6 +15,8 @@ import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
 
+from snapbench.design.study import single_threaded
+
 PUBLISHED = [  # (theta_s, t_s/r_o, p_max/G, p_min/G)
     (46.0, 0.144, 0.0507, 0.0163),
     (37.8, 0.118, 0.024, 0.012),
@@ -36,7 +38,7 @@ def one(point):
 
 
 def main() -> None:
-    with ProcessPoolExecutor(2) as pool:
+    with ProcessPoolExecutor(2, initializer=single_threaded) as pool:
         results = list(pool.map(one, PUBLISHED))
     print("| geometry | p_max/G | published | error | within 10 % | p_min/G | published | "
           "difference | within 0.005 | closure | max log strain | seconds |")

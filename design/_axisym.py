@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit, prange
 
 # Gauss-Legendre on [-1, 1], 3 points: exact for the cavity-volume integrand (degree 5)
 _XI = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
@@ -80,8 +80,8 @@ def material_hessian(f, Jf, I1, g, g1, g2, mu, p, C):
     return cq
 
 
-@njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
-def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
+@njit(cache=True, parallel=True)
+def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke, nblock=1):
     """Cell forces fe (ncell, 18) and, if want_k, stiffnesses ke (ncell, 18, 18), in place.
 
     u: nodal displacements (nnode, 2); conn: (ncell, 9); dhdX: (ncell, nqp, 9, 2) shape
@@ -89,8 +89,23 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
     undeformed radius; dA: (ncell, nqp) = 2 pi R x plane area weight; V: (ncell,) undeformed
     cell volumes; mu (= G) and bulk in kPa. Returns the internal energy (mJ); NaN if a cell
     is turned inside out (J <= 0 at a quadrature point).
+
+    The cells are split into ``nblock`` blocks run in parallel (one per numba thread:
+    ``numba.set_num_threads``; a study worker sets 1, since the pool already fills the cores).
     """
-    ncell, nqp = R.shape
+    ncell = R.shape[0]
+    nblock = max(1, min(nblock, ncell))
+    parts = np.empty(nblock)
+    for t in prange(nblock):
+        parts[t] = _cell_block(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke,
+                               t * ncell // nblock, (t + 1) * ncell // nblock)
+    return parts.sum()
+
+
+@njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
+def _cell_block(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke, first, stop):
+    """:func:`cells` for the cells first..stop-1: their energy, NaN if one is inverted."""
+    nqp = R.shape[1]
     f = np.empty(5)
     Jf = np.empty(5)
     P = np.empty(5)
@@ -103,7 +118,7 @@ def cells(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke):
     hv = np.empty(18)
     fq = np.empty((nqp, 5))
     energy = 0.0
-    for e in range(ncell):
+    for e in range(first, stop):
         # pass 1: deformation gradient (F00, F01, F10, F11, F22) and the cell's volume
         v = 0.0
         for q in range(nqp):
@@ -344,7 +359,7 @@ class Compiled:
     def evaluate(self, u_full: np.ndarray, want_k: bool) -> float:
         """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
         self.energy = cells(u_full, self.conn, self.dhdX, self.h, self.R, self.dA, self.V,
-                            self.mu, self.bulk, want_k, self.fe, self.ke)
+                            self.mu, self.bulk, want_k, self.fe, self.ke, get_num_threads())
         return self.energy
 
     def max_strain(self, u_full: np.ndarray) -> float:
@@ -556,7 +571,7 @@ class Condensed:
 class SymmetricFactor:
     """K = L D L^T of the reduced stiffness by qdldl, without pivoting. The fill-reducing
     ordering and elimination tree depend on the sparsity pattern alone, so they are computed
-    once per model and each factorisation is numeric only: 2.2x faster than SuperLU's LU
+    once per model and each factorisation is numeric only: 3x faster than SuperLU's LU
     here (benchmarks/bench_shell.py). The sign of det K is that of prod D.
 
     The model keeps one qdldl solver, so a factorisation is valid until the next one of the

@@ -86,6 +86,15 @@ def rethreshold(result: dict) -> dict:
     return {**result, **thresholds(curve)}
 
 
+def single_threaded() -> None:
+    """Run the shell model's cell kernel on one numba thread in this process: a pool's
+    initializer (or dask's ``client.run``), since the pool's processes already fill the cores
+    and threads on top of them would only contend."""
+    import numba
+
+    numba.set_num_threads(1)
+
+
 def run_point(point: Point) -> dict:
     """Simulate one grid point (in a worker); the result or the stated reason of failure."""
     import warnings
@@ -151,6 +160,7 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
             raise StudyError("--scheduler needs dask.distributed: pip install 'dask[distributed]'"
                              ) from None
         client = Client(scheduler)
+        client.run(single_threaded)
         futures = {client.submit(run_point, p, pure=False): p for p in todo}
         for fut in as_completed(futures):
             store(futures[fut], fut.result())
@@ -158,7 +168,7 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
     elif todo and workers > 1:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
             futures = {pool.submit(run_point, p): p for p in todo}
             for fut in as_completed(futures):
                 store(futures[fut], fut.result())

@@ -74,6 +74,32 @@ def test_compiled_kernel_evaluates_felupes_equations():
         assert abs(K - K0).max() < 1e-12 * abs(K0).max()
 
 
+def test_cell_kernel_blocks_agree_and_flag_inverted_cells():
+    # the cell loop split into parallel blocks gives the one-block answer, and a cell turned
+    # inside out in any block still makes the whole evaluation NaN
+    from snapbench.design._axisym import cells
+
+    m = ShellModel(Geometry(46, 1.44), n_thick=2)
+    c = m._c
+    u = m._put(np.random.default_rng(3).normal(0, 0.02, m.n)).copy()
+    out = {}
+    for nblock in (1, 2, 3):
+        fe, ke = np.empty_like(c.fe), np.empty_like(c.ke)
+        energy = cells(u, c.conn, c.dhdX, c.h, c.R, c.dA, c.V, c.mu, c.bulk, True, fe, ke,
+                       nblock)
+        out[nblock] = (energy, fe, ke)
+    e1, fe1, ke1 = out[1]
+    for energy, fe, ke in (out[2], out[3]):
+        assert energy == pytest.approx(e1, rel=1e-13)
+        assert np.array_equal(fe, fe1) and np.array_equal(ke, ke1)
+    last = c.conn[-1]  # a node of the last cell only, in the last block
+    bad = u.copy()
+    bad[last, 1] = -bad[last, 1] - 50.0
+    for nblock in (1, 2):
+        assert np.isnan(cells(bad, c.conn, c.dhdX, c.h, c.R, c.dA, c.V, c.mu, c.bulk, False,
+                              np.empty_like(c.fe), np.empty_like(c.ke), nblock))
+
+
 def test_condensed_newton_step_is_the_full_one():
     # eliminating the cells' centre nodes changes the cost of a step, not the step
     from snapbench.design.shell import _newton_step
