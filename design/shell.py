@@ -258,9 +258,15 @@ def _newton_step(L, c, r1: float, r2: float, residual: bool = True):
     Returns (du on the free dofs, dp, dv, stability): the full system's Newton step and a
     function giving the sign of its determinant (computed when asked: it costs a copy of U)."""
     cu, r2 = L.row(c[:-2], r2, residual)
-    B = _Bordered(L, -L.g, L.g, np.r_[cu, c[-2:]])
+    B = _Bordered(L, -L.g, L.g, np.concatenate((cu, c[-2:])))
     nb = L.g.size
-    sol = B.solve(np.r_[-L.r if residual else np.zeros(nb), r1, r2])
+    rhs = np.empty(nb + 2)
+    if residual:
+        np.negative(L.r, out=rhs[:nb])
+    else:
+        rhs[:nb] = 0.0
+    rhs[nb], rhs[nb + 1] = r1, r2
+    sol = B.solve(rhs)
     return L.full(sol[:nb], residual), sol[nb], sol[nb + 1], lambda: B.sign() * L.sign_c
 
 
@@ -324,10 +330,12 @@ class _Bordered:
             self.lu, self.a = _factor_solve(L, fp)
             ga, ca = g @ self.a, c[:n] @ self.a
             self._ga = ga
-            M = self.M = np.array([[-ga, -1.0], [c[n] - ca, c[n + 1]]])
+            # the 2 x 2 border system M [dp, dv] = r, solved by hand: [[m00, -1], [m10, m11]]
+            self.M = (m00, m10, m11) = (-ga, c[n] - ca, c[n + 1])
+            self.det = m00 * m11 + m10
             # |det| / |M|_F^2 bounds 1 / cond(M) within a factor of 2 (2 x 2)
             if not (np.all(np.isfinite(self.a))
-                    and abs(np.linalg.det(M)) > 1e-12 * float((M * M).sum())):
+                    and abs(self.det) > 1e-12 * (m00 * m00 + 1.0 + m10 * m10 + m11 * m11)):
                 self.lu = None
         except RuntimeError:  # K exactly singular
             self.lu = None
@@ -349,9 +357,14 @@ class _Bordered:
             return self.full.solve(rhs)
         n = self.n
         b = self.lu.solve(rhs[:n])
-        r2 = np.array([rhs[n] - self.g @ b, rhs[n + 1] - self.c[:n] @ b])
-        dp, dv = np.linalg.solve(self.M, r2)
-        return np.r_[b - self.a * dp, dp, dv]
+        r0, r1 = rhs[n] - self.g @ b, rhs[n + 1] - self.c[:n] @ b
+        m00, m10, m11 = self.M
+        dp = (r0 * m11 + r1) / self.det
+        dv = (m00 * r1 - m10 * r0) / self.det
+        out = np.empty(n + 2)
+        np.subtract(b, self.a * dp, out=out[:n])
+        out[n], out[n + 1] = dp, dv
+        return out
 
 
 @dataclass
@@ -386,7 +399,7 @@ class _Tracer:
         self.bifurcations: list = []  # (V, p, stability sign after) where the path branches
 
     def _err(self, R, c1):
-        return max(np.linalg.norm(R, np.inf) / self.force, abs(c1) / self.ro3)
+        return max(float(np.abs(R).max()) / self.force, abs(c1) / self.ro3)
 
     def tangent(self, s: _State, direction: float) -> np.ndarray:
         """Unit tangent at s (weighted norm) whose volume component has the sign given."""
@@ -421,7 +434,8 @@ class _Tracer:
                     if not np.all(np.isfinite(R)):
                         break  # an element turned inside out: retry with a shorter step
                     c1 = m.volume(xi) - vi
-                    c2 = float(np.dot(cw, np.r_[xi, pi, vi] - xs)) - ds
+                    c2 = (float(cw[:n] @ (xi - xs[:n])) + cw[n] * (pi - xs[n])
+                          + cw[n + 1] * (vi - xs[n + 1]) - ds)
                     if max(self._err(R, c1), abs(c2)) < self.tol:
                         ok = True
                         break

@@ -163,9 +163,16 @@ def reference_stroke_events(v, p, loading: bool, sigma: float, fit_half_ul: floa
     prom = max(6 * sigma, 0.02 * span)
     out = []
     peaks, props = find_peaks(q, prominence=prom)
+    apexes = set()
     for i in peaks:
         a, b = max(0, i - w), min(n, i + w + 1)
         k = a + int(np.argmax(p[a:b] * sgn))
+        if k in apexes:
+            # two maxima of the smoothed signal within a window of each other that resolve to
+            # the same apex sample are one snap (find_peaks reported both for one quantised,
+            # noisy top under scipy 1.17.1, and the reference then listed the snap twice)
+            continue
+        apexes.add(k)
         lo, hi = max(0, k - fit_half), min(n, k + fit_half + 1)
         vv, pp = v[lo:hi], p[lo:hi]
         va, pa = float(v[k]), float(p[k])

@@ -21,7 +21,7 @@ def chart():
     return Chart.load()
 
 
-@pytest.mark.parametrize("name", ["study-mesh4.json"])
+@pytest.mark.parametrize("name", ["study-mesh4.json", "study-mesh6.json"])
 def test_shipped_datasets_have_provenance_and_every_point(name):
     data = json.loads((default_dataset().parent / name).read_text())
     assert data["provenance"]["mesh"] == int(name[10])
