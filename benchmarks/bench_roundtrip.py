@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-
-from snapbench.design.study import single_threaded
+from snapbench.design.study import shell_pool
 
 import numpy as np
 
@@ -45,7 +43,7 @@ def main(n: int = 20, seed: int = 1) -> None:
         for d in chart.invert(a, b):
             jobs.append((d.theta_deg, d.ts_over_ro, mesh))
             owners.append(k)
-    with ProcessPoolExecutor(2, initializer=single_threaded) as pool:
+    with shell_pool(2) as pool:
         sims = list(pool.map(simulate_design, jobs))
     print(f"mesh {mesh} across (the study's); {len(jobs)} designs for {n} targets")
     print("| target p_max/G | target p_min/G | design (theta, t_s/r_o) | simulated p_max/G | "

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-
-from snapbench.design.study import single_threaded
+from snapbench.design.study import shell_pool
 
 from bench_shell_published import PUBLISHED
 
@@ -57,7 +55,7 @@ def where(r, name):
 
 
 def main() -> None:
-    with ProcessPoolExecutor(2, initializer=single_threaded) as pool:
+    with shell_pool(2) as pool:
         results = list(pool.map(both, PUBLISHED))
         deep = list(pool.map(high_n, (4, 6)))
     print(f"Part 1: default mesh, modes {MODES[0]}..{MODES[-1]}")

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-
-from snapbench.design.study import single_threaded
+from snapbench.design.study import shell_pool
 
 PUBLISHED = [  # (theta_s, t_s/r_o, p_max/G, p_min/G)
     (46.0, 0.144, 0.0507, 0.0163),
@@ -38,7 +36,7 @@ def one(point):
 
 
 def main() -> None:
-    with ProcessPoolExecutor(2, initializer=single_threaded) as pool:
+    with shell_pool(2) as pool:
         results = list(pool.map(one, PUBLISHED))
     print("| geometry | p_max/G | published | error | within 10 % | p_min/G | published | "
           "difference | within 0.005 | closure | max log strain | seconds |")

@@ -32,12 +32,12 @@ def cycle(wall):
 
 
 def p_min_table() -> None:
-    from concurrent.futures import ProcessPoolExecutor
+    from snapbench.design.study import shell_pool
 
     print("| h_w/r_o | t_w/r_o | p_max/G | p_min/G |  (46°, 0.144), 4 across; published "
           "0.0507, 0.0163")
     print("|---|---|---|---|")
-    with ProcessPoolExecutor(2) as pool:
+    with shell_pool(2) as pool:
         for hw, tw, pmax, pmin in pool.map(cycle, WIDE):
             print(f"| {hw} | {tw} | {pmax:.4f} | {pmin:+.4f} |", flush=True)
 

@@ -95,6 +95,17 @@ def single_threaded() -> None:
     numba.set_num_threads(1)
 
 
+def shell_pool(workers: int):
+    """A process pool for shell-model runs. Its workers are spawned, not forked: once this
+    process has run the cell kernel, its OpenMP threads make fork() unsafe (GNU OpenMP aborts
+    the child). Each worker runs the kernel on one thread (:func:`single_threaded`)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, initializer=single_threaded,
+                               mp_context=multiprocessing.get_context("spawn"))
+
+
 def run_point(point: Point) -> dict:
     """Simulate one grid point (in a worker); the result or the stated reason of failure."""
     import warnings
@@ -166,9 +177,9 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
             store(futures[fut], fut.result())
         client.close()
     elif todo and workers > 1:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import as_completed
 
-        with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
+        with shell_pool(workers) as pool:
             futures = {pool.submit(run_point, p): p for p in todo}
             for fut in as_completed(futures):
                 store(futures[fut], fut.result())

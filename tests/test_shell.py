@@ -275,6 +275,16 @@ def test_study_caches_resumes_and_keeps_failures(tmp_path, monkeypatch):
     assert "curve" not in doc["points"][0] and doc["provenance"]["command"] == "test"
 
 
+def test_study_pool_works_after_this_process_ran_the_kernel(tmp_path):
+    # the cell kernel's OpenMP threads make fork() abort the child: the pool spawns instead
+    from snapbench.design import study
+
+    simulate(ShellModel(Geometry(46, 1.44), n_thick=1), until="pmax")
+    pts = [study.Point(46.0, 0.144, 1), study.Point(40.0, 0.10, 1)]
+    res = study.run_study(pts, tmp_path, workers=2, progress=False)
+    assert [r["status"] for r in res] == ["ok", "ok"]
+
+
 @pytest.mark.parametrize("theta,ts", [(60.0, 0.20), (60.0, 0.05), (20.0, 0.05), (55.0, 0.20),
                                       (20.0, 0.20)])
 def test_domain_edges_complete_and_close(theta, ts):
