@@ -5,10 +5,9 @@ p_max) at 2, 4, 6 and 8 elements across the shell, each at two step sizes; the c
 next coarser mesh is the error estimate, and the default mesh is the coarsest whose next
 refinement changes p_max by less than 1 %. The same meshes through whole cycles show what the
 deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
-p_min is"). Then one whole cycle (both strokes, every snap) at
-the default mesh: the compiled kernel on every core, then on one thread, then factorised by LU
-instead of LDL^T, and felupe evaluating the same equations, in the same run; the ratios are
-the speed-ups. Before them, one factorisation of the whole stiffness against the condensed
+p_min is"). Then one whole cycle (both strokes, every snap) at the default mesh: the compiled
+kernel on every core, then on one thread, then factorised by LU instead of LDL^T, and felupe
+evaluating the same equations, in the same run; the ratios are the speed-ups. Before them, one factorisation of the whole stiffness against the condensed
 one, and the condensed one's LU against its LDL^T.
 
     ./dev bench bench_shell

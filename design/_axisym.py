@@ -577,7 +577,7 @@ class SymmetricFactor:
     The model keeps one qdldl solver, so a factorisation is valid until the next one of the
     same model: :meth:`solve` refuses a stale one rather than solving with the wrong matrix.
     Without pivoting a factorisation of an indefinite K can be inaccurate or fail; callers
-    check their solves (``shell._Bordered``) and fall back to SuperLU.
+    check their solves (``shell._factor_solve``) and fall back to SuperLU.
     """
 
     def __init__(self, c: Compiled, data: np.ndarray):

@@ -239,6 +239,7 @@ class _Whole:
     :class:`Condensed`."""
 
     sign_c = 1
+    ldl = False  # factorised by LU only
 
     def __init__(self, model, x, p, shift, force):
         self.r = model.residual(x, p) + (0.0 if force is None else force)
@@ -298,7 +299,7 @@ def _factor_solve(L, b):
     """(a factorisation of L.K with ``solve`` and ``sign``, L.K^-1 b): the linearisation's
     own LDL^T of the condensed stiffness (design/_axisym.py) where it has one and it solves
     to 1e-8 relative, else SuperLU's LU (raises RuntimeError where K is exactly singular)."""
-    if getattr(L, "ldl", False):
+    if L.ldl:
         try:
             f = L.factor()
             x = f.solve(b)
