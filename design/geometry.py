@@ -22,6 +22,7 @@ import numpy as np
 # the converged mesh of the mesh study (docs/shell-model.md): p_max changes by < 1 % at 8 across
 DEFAULT_MESH = 6  # elements across the shell
 DEFAULT_ASPECT = 3.0  # element length along the shell / its thickness
+WALL_GROWTH = 1.3  # width ratio of neighbouring cells across the wall, away from the hinge
 
 
 class GeometryError(ValueError):
@@ -73,15 +74,31 @@ class Geometry:
         return self.tw_over_ro * self.ro_mm
 
 
-def _block(p00, p10, p11, p01, nu, nv):
-    """Structured quad block: bilinear map of four corners, nu x nv cells."""
+def _block(p00, p10, p11, p01, nu, nv, su=None):
+    """Structured quad block: bilinear map of four corners, nu x nv cells (``su``: the cell
+    edges along the first direction in [0, 1], uniform by default)."""
     p00, p10, p11, p01 = map(np.asarray, (p00, p10, p11, p01))
-    s, t = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1))
+    su = np.linspace(0, 1, nu + 1) if su is None else np.asarray(su)
+    s, t = np.meshgrid(su, np.linspace(0, 1, nv + 1))
     s, t = s[..., None], t[..., None]
     pts = ((1 - s) * (1 - t) * p00 + s * (1 - t) * p10 + s * t * p11 + (1 - s) * t * p01)
     idx = np.arange((nu + 1) * (nv + 1)).reshape(nv + 1, nu + 1)
     cells = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1)
     return pts.reshape(-1, 2), cells.reshape(-1, 4)
+
+
+def _graded(length: float, first: float, growth: float) -> np.ndarray:
+    """Cell edges in [0, 1] over ``length`` (mm): the first cell about ``first`` wide, each
+    next one wider by a common ratio of at most ``growth``, the last edge at ``length``."""
+    n = 2
+    while first * sum(growth ** k for k in range(n)) < length:
+        n += 1
+    lo, hi = 1.0, growth  # the ratio that fits n cells exactly, by bisection
+    for _ in range(60):
+        q = 0.5 * (lo + hi)
+        lo, hi = (q, hi) if first * sum(q ** k for k in range(n)) < length else (lo, q)
+    w = np.cumsum([0.0] + [q ** k for k in range(n)])
+    return w / w[-1]
 
 
 def _merge(blocks, tol):
@@ -109,8 +126,8 @@ class Mesh:
 
 def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT) -> Mesh:
     """Quadrilateral mesh with ``n_thick`` elements across the shell and elements about
-    ``aspect`` times as long as they are thick along it; the wall gets as many across its
-    thickness as needed for square-ish elements."""
+    ``aspect`` times as long as they are thick along it; across the wall, cells start about
+    as wide as the shell's are thick at the hinge and widen by ``WALL_GROWTH`` from there."""
     if n_thick < 1:
         raise GeometryError("n_thick must be at least 1")
     th = math.radians(g.theta_deg)
@@ -131,13 +148,16 @@ def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_AS
     cone_len = math.hypot(ro - rl, zw - zcb)
     n_cone = max(6, math.ceil(cone_len / (aspect * h)))
     n_cap = max(2, math.ceil(rl / (aspect * h)))
-    n_tw = max(2, math.ceil(tw / (1.2 * h)))
+    # the wall only carries the hinge: cells as fine as the shell's at the hinge, widening
+    # away from it (a uniform wall costs a fifth to a half more dofs for 0.2-0.35 % of p_max)
+    su = _graded(tw, 1.2 * h, WALL_GROWTH)
+    n_tw = len(su) - 1
     n_wall = max(2, math.ceil(zw / (aspect * tw / n_tw)))
     blocks = [
         _block((0, zcb), (rl, zcb), (ru, zct), (0, zct), n_cap, n_thick),
         _block((rl, zcb), (ro, zw), (ro, hw), (ru, zct), n_cone, n_thick),
-        _block((ro, zw), (ro + tw, zw), (ro + tw, hw), (ro, hw), n_tw, n_thick),
-        _block((ro, 0), (ro + tw, 0), (ro + tw, zw), (ro, zw), n_tw, n_wall),
+        _block((ro, zw), (ro + tw, zw), (ro + tw, hw), (ro, hw), n_tw, n_thick, su),
+        _block((ro, 0), (ro + tw, 0), (ro + tw, zw), (ro, zw), n_tw, n_wall, su),
     ]
     pts, cells = _merge(blocks, 1e-9 * ro)
     return Mesh(pts, cells, dict(zcb=zcb, zct=zct, rl=rl, ru=ru, zw=zw, tn=tn, ro=ro, hw=hw,

@@ -27,7 +27,7 @@ from ._axisym import Compiled, Condensed, parity
 from ._fourier import first_loss
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
 
-MODEL_VERSION = "shell-3"  # bump when a change alters results (the study cache keys on it)
+MODEL_VERSION = "shell-4"  # bump when a change alters results (the study cache keys on it)
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
 
 

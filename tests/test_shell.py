@@ -45,6 +45,18 @@ def test_mesh_is_valid_at_the_domain_edges():
             assert np.all(area > 0), (th, ts)
 
 
+
+@pytest.mark.parametrize("length,first", [(3.0, 0.288), (3.0, 0.1), (3.0, 2.0), (1.0, 0.9)])
+def test_wall_cells_widen_away_from_the_hinge(length, first):
+    from snapbench.design.geometry import WALL_GROWTH, _graded
+
+    w = np.diff(_graded(length, first, WALL_GROWTH)) * length
+    assert len(w) >= 2 and w.sum() == pytest.approx(length)
+    ratio = w[1:] / w[:-1]
+    assert np.allclose(ratio, ratio[0]) and 1.0 <= ratio[0] <= WALL_GROWTH + 1e-12
+    # the first cell is no wider than asked (it is narrower only when the ratio hits 1)
+    assert w[0] <= first * (1 + 1e-9) or np.isclose(ratio[0], 1.0)
+
 def test_pressure_load_is_the_volume_derivative_and_the_tangent_is_exact():
     model = ShellModel(Geometry(46, 1.44), n_thick=1)
     rng = np.random.default_rng(0)
