@@ -444,11 +444,18 @@ BUCKLE_WARN = 0.98  # below this share of p_max, invert warns that 3D p_max may 
 @click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o (S6.2).")
 @click.option("--dvmax", "dvmax_text", help="S6.3: target isochoric volume on inflation (uL).")
 @click.option("--dvmin", "dvmin_text", help="S6.3: target isochoric volume on deflation (uL).")
+@click.option("--refine", is_flag=True,
+              help="S6.2: correct each design against the shell model until its simulated "
+                   "thresholds are within 1 % (a PV cycle per iteration, at the study's mesh).")
+@click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256),
+              help="Processes for --refine.")
 @_JSON
 @_STUDY
-def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, as_json, study):
+def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, refine,
+                  workers, as_json, study):
     """Geometries with target thresholds: every contour intersection (S6.2), or with target
-    isochoric volumes also G and r_o (S6.3). Unreachable targets exit 2 with the range."""
+    isochoric volumes also G and r_o (S6.3). Unreachable targets exit 2 with the range.
+    --refine then simulates each design and corrects it until the model agrees."""
     from dataclasses import asdict, replace
 
     from snapbench.analysis.importers import VOLUME_UNITS
@@ -460,6 +467,8 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
         raise BadInput(f"targets need 0 < p_max and p_min < p_max (got {pmax:g} and {pmin:g} kPa)")
     chart = _chart(study)
     four = dvmax_text is not None or dvmin_text is not None
+    if refine and four:
+        raise BadInput("--refine takes the S6.2 targets (--g), not --dvmax/--dvmin")
     try:
         if four:
             if g_text or dvmax_text is None or dvmin_text is None:
@@ -477,13 +486,37 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
                        for d in chart.invert(pmax / g_kpa, pmin / g_kpa, ro)]
     except ChartError as e:
         raise BadInput(str(e)) from None
-    designs = [asdict(d) for d in designs]
+    sims = [None] * len(designs)
+    if refine:
+        from snapbench.design.refine import refine_designs
+
+        if not as_json:
+            click.echo(f"refining {len(designs)} design(s) against the shell model (mesh "
+                       f"{chart.provenance.get('mesh', 4)}, a PV cycle per iteration) ...",
+                       err=True)
+        target = (pmax / g_kpa, pmin / g_kpa)
+        refined = refine_designs(chart, [(d, target) for d in designs], workers=workers)
+        designs = [replace(chart.design(r.theta_deg, r.ts_over_ro, ro), g_kpa=g_kpa)
+                   for r in refined]
+        sims = [{"p_max_over_g": r.p_max_over_g, "p_min_over_g": r.p_min_over_g,
+                 "converged": r.converged, "iterations": r.iterations, "reason": r.reason,
+                 "chart_theta_deg": r.history[0][0], "chart_ts_over_ro": r.history[0][1]}
+                for r in refined]
+    designs = [asdict(d) | ({"simulated": s} if s else {}) for d, s in zip(designs, sims)]
     if as_json:
         click.echo(json.dumps({"designs": designs}))
         return
     for i, d in enumerate(designs, 1):
         click.echo(f"design {i}: theta_s {d['theta_deg']:.2f} deg, t_s/r_o {d['ts_over_ro']:.4f} "
                    f"(t_s {d['ts_mm']:.3f} mm), G {d['g_kpa']:.4g} kPa, r_o {d['ro_mm']:.4g} mm")
+        if d.get("simulated"):
+            m = d["simulated"]
+            pm = "none" if m["p_max_over_g"] is None else f"{m['p_max_over_g'] * d['g_kpa']:.2f}"
+            pn = "none" if m["p_min_over_g"] is None else f"{m['p_min_over_g'] * d['g_kpa']:.2f}"
+            click.echo(f"  simulated: p_max {pm} kPa, p_min {pn} kPa after {m['iterations']} "
+                       f"cycle(s) from the chart's ({m['chart_theta_deg']:.2f} deg, "
+                       f"{m['chart_ts_over_ro']:.4f})"
+                       + ("" if m["converged"] else f"; not within 1 %: {m['reason']}"))
         sens = d["sensitivity"]
         click.echo(f"  dp_max/dtheta {sens.get('dp_max_dtheta_per_deg', float('nan')):+.5f} G/deg, "
                    f"dp_max/d(t_s/r_o) {sens.get('dp_max_dts_over_ro', float('nan')):+.4f} G; "

@@ -233,3 +233,85 @@ def test_invert_cautions_where_the_cone_buckles_first(chart):
     thick = subprocess.run(CLI + ["design", "invert", "--pmax", "25.1kPa", "--pmin", "20.6kPa",
                                   "--g", "1000kPa", "--ro", "10mm"], capture_output=True, text=True)
     assert thick.returncode == 0 and "caution" not in thick.stdout
+
+
+def _shifted_model(chart):
+    """A stand-in for the shell model that differs from the chart the way the unsmoothed
+    study does: shifted in geometry and scaled, smoothly."""
+    def model(t, s):
+        return (float(chart.value("p_max", t + 0.8, s - 0.004)) * 1.04,
+                float(chart.value("p_min", t + 0.8, s - 0.004)) * 0.93 + 4e-4)
+    return model
+
+
+def test_refinement_puts_the_design_on_target_where_the_chart_alone_misses(chart):
+    from snapbench.design.refine import refine_design
+
+    model = _shifted_model(chart)
+    rng = np.random.default_rng(3)
+    done = 0
+    while done < 6:
+        t, s = rng.uniform(30, 50), rng.uniform(0.08, 0.17)
+        a, b = float(chart.value("p_max", t, s)), float(chart.value("p_min", t, s))
+        if not (np.isfinite(a) and np.isfinite(b) and b > 0.004):
+            continue
+        d = chart.invert(a, b)[0]
+        pa, pb = model(d.theta_deg, d.ts_over_ro)
+        assert abs(pa - a) > 0.02 * a  # the chart's design misses the model's thresholds
+        r = refine_design(chart, d, (a, b), model=model)
+        assert r.converged, r
+        assert r.iterations <= 5 and len(r.history) == r.iterations
+        assert r.p_max_over_g == pytest.approx(a, rel=0.01)
+        assert r.p_min_over_g == pytest.approx(b, rel=0.01, abs=1e-4)
+        assert (r.p_max_over_g, r.p_min_over_g) == model(r.theta_deg, r.ts_over_ro)
+        done += 1
+
+
+def test_refinement_stops_with_a_reason_and_keeps_its_best_geometry(chart):
+    from snapbench.design.refine import refine_design
+
+    d = chart.invert(0.03, 0.008)[0]
+    calls = []
+
+    def no_pmin_after_one(t, s):
+        calls.append((t, s))
+        return (0.031, 0.0085) if len(calls) == 1 else (0.0305, None)
+
+    r = refine_design(chart, d, (0.03, 0.008), model=no_pmin_after_one)
+    assert not r.converged and "no p_min" in r.reason
+    assert (r.theta_deg, r.ts_over_ro) == calls[0] and r.p_min_over_g == 0.0085
+
+
+def test_refinement_against_the_shell_model_hits_a_target_it_simulated(chart):
+    # the target is the 2-across model's own thresholds at one geometry; the chart (4 across)
+    # puts its design elsewhere, and refinement must bring the 2-across model onto them
+    from snapbench.design.refine import ShellThresholds, refine_design
+
+    model = ShellThresholds(2)
+    a, b = model(42.0, 0.13)
+    d = min(chart.invert(a, b), key=lambda d: abs(d.theta_deg - 42.0))
+    r = refine_design(chart, d, (a, b), model=model)
+    assert r.converged, r
+    assert r.p_max_over_g == pytest.approx(a, rel=0.01)
+    assert r.p_min_over_g == pytest.approx(b, rel=0.01, abs=1e-4)
+    assert model(r.theta_deg, r.ts_over_ro) == (r.p_max_over_g, r.p_min_over_g)
+
+
+def test_invert_cli_refine_json(chart):
+    r = subprocess.run(CLI + ["design", "invert", "--pmax", "15kPa", "--pmin", "3kPa",
+                              "--g", "701kPa", "--refine", "--json"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    designs = json.loads(r.stdout)["designs"]
+    assert designs
+    for d in designs:
+        m = d["simulated"]
+        assert {"chart_theta_deg", "chart_ts_over_ro", "iterations", "reason"} <= set(m)
+        if m["converged"]:
+            assert m["p_max_over_g"] * 701 == pytest.approx(15, rel=0.01)
+            assert m["p_min_over_g"] * 701 == pytest.approx(3, rel=0.01, abs=0.07)
+    assert any(d["simulated"]["converged"] for d in designs)
+    r = subprocess.run(CLI + ["design", "invert", "--pmax", "15kPa", "--pmin", "3kPa",
+                              "--dvmax", "500uL", "--dvmin", "300uL", "--refine"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--refine" in r.stderr
