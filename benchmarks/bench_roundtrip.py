@@ -64,7 +64,8 @@ def main(n: int = 20, seed: int = 1) -> None:
     cycles = sum(r.iterations for r in refined)
     print(f"\nchart alone: {chart_ok} of {len(pairs)} designs within 5 % on both thresholds; "
           f"refined against the model: {ref_ok} of {len(pairs)} "
-          f"({sum(r.converged for r in refined)} within 1 %), "
+          f"({sum(r.converged for r in refined)} converged: within 1 %, or 1e-5 G of a p_min near "
+          f"zero), "
           f"{cycles} cycles in all ({cycles / len(pairs):.1f} per design), {wall:.0f} s wall")
 
 

@@ -7,8 +7,9 @@ refinement changes p_max by less than 1 %. The same meshes through whole cycles 
 deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
 p_min is"). Then one whole cycle (both strokes, every snap) at the default mesh: the compiled
 kernel on every core, then on one thread, then factorised by LU instead of LDL^T, and felupe
-evaluating the same equations, in the same run; the ratios are the speed-ups. Before them, one factorisation of the whole stiffness against the condensed
-one, and the condensed one's LU against its LDL^T.
+evaluating the same equations, in the same run; the ratios are the speed-ups. Before them, the
+graded wall mesh against a uniform one (dofs, p_max, one cycle), and one factorisation of the
+whole stiffness against the condensed one, and the condensed one's LU against its LDL^T.
 
     ./dev bench bench_shell
 """
@@ -42,6 +43,7 @@ def main() -> None:
               f"{row[3]:.1f} |")
         prev = row[0]
     cycle_mesh_study(g)
+    wall_grading()
     factorisations(g)
     import numba
 
@@ -83,6 +85,38 @@ def cycle_mesh_study(g: Geometry) -> None:
         print(f"| {nt} | {f(r['p_max_over_g'])} | {f(r['p_min_over_g'])} | "
               f"{f(r['v_max_over_ro3'])} | {f(r['v_min_over_ro3'])} | {nb} | "
               f"{time.perf_counter() - t0:.0f} |", flush=True)
+
+
+def wall_grading() -> None:
+    """The graded wall (cells widening by WALL_GROWTH away from the hinge) against a uniform
+    one at the default mesh: dofs and p_max/G at the four published points (inflation to
+    p_max), and one whole cycle each at (37.8 deg, 0.118), where both take nearly the same
+    path (steps and iterations printed)."""
+    from bench_shell_published import PUBLISHED
+
+    from snapbench.design.geometry import WALL_GROWTH
+
+    print(f"\n| geometry | dofs, uniform wall | dofs, graded ({WALL_GROWTH}) | p_max/G uniform | "
+          "graded | change |")
+    print("|---|---|---|---|---|---|")
+    for th, ts, *_ in PUBLISHED:
+        row = []
+        for growth in (1.0, WALL_GROWTH):
+            m = ShellModel(Geometry(th, ts * 10), wall_growth=growth)
+            row += [m.n, thresholds(simulate(m, until="pmax"))["p_max_over_g"]]
+        print(f"| ({th}°, {ts}) | {row[0]} | {row[2]} | {row[1]:.5f} | {row[3]:.5f} | "
+              f"{(row[3] - row[1]) / row[1] * 100:+.2f} % |")
+    times = {}
+    for growth in (1.0, WALL_GROWTH):
+        m = ShellModel(Geometry(37.8, 1.18), wall_growth=growth)
+        t0 = time.perf_counter()
+        c = simulate(m)
+        times[growth] = time.perf_counter() - t0
+        r = thresholds(c)
+        print(f"whole cycle at (37.8°, 0.118), wall growth {growth}: {times[growth]:.1f} s, "
+              f"{c.steps} steps, {c.newton} iterations; p_max/G {r['p_max_over_g']:.5f}, "
+              f"p_min/G {r['p_min_over_g']:.5f}")
+    print(f"graded wall {times[1.0] / times[WALL_GROWTH]:.2f}x faster than uniform")
 
 
 def factorisations(g: Geometry, repeat: int = 20) -> None:

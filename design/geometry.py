@@ -124,10 +124,12 @@ class Mesh:
     landmarks: dict  # named coordinates used by the solver (mm)
 
 
-def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT) -> Mesh:
+def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
+         wall_growth: float = WALL_GROWTH) -> Mesh:
     """Quadrilateral mesh with ``n_thick`` elements across the shell and elements about
     ``aspect`` times as long as they are thick along it; across the wall, cells start about
-    as wide as the shell's are thick at the hinge and widen by ``WALL_GROWTH`` from there."""
+    as wide as the shell's are thick at the hinge and widen by at most ``wall_growth`` from there
+    (1: uniform)."""
     if n_thick < 1:
         raise GeometryError("n_thick must be at least 1")
     th = math.radians(g.theta_deg)
@@ -150,7 +152,7 @@ def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_AS
     n_cap = max(2, math.ceil(rl / (aspect * h)))
     # the wall only carries the hinge: cells as fine as the shell's at the hinge, widening
     # away from it (a uniform wall costs a fifth to a half more dofs for 0.2-0.35 % of p_max)
-    su = _graded(tw, 1.2 * h, WALL_GROWTH)
+    su = _graded(tw, 1.2 * h, wall_growth)
     n_tw = len(su) - 1
     n_wall = max(2, math.ceil(zw / (aspect * tw / n_tw)))
     blocks = [

@@ -41,7 +41,7 @@ def on_target(p, target, rtol: float, atol: float) -> bool:
 
 def refine(theta_deg: float, ts_over_ro: float, jacobian, target, model: Model, *,
            bounds, ts_limit: Callable[[float], float] | None = None, rtol: float = 0.01,
-           atol: float = 1e-4, max_iter: int = 5, max_step=(2.5, 0.01)) -> Refined:
+           atol: float = 1e-5, max_iter: int = 5, max_step=(2.5, 0.01)) -> Refined:
     """Broyden iteration on (theta_s, t_s/r_o) until ``model`` gives the (p_max/G, p_min/G)
     ``target``.
 

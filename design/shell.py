@@ -25,7 +25,7 @@ import scipy.sparse.linalg as spla
 
 from ._axisym import Compiled, Condensed, parity
 from ._fourier import first_loss
-from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, Geometry, GeometryError, mesh
+from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError, mesh
 
 MODEL_VERSION = "shell-4"  # bump when a change alters results (the study cache keys on it)
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
@@ -92,13 +92,15 @@ class ShellModel:
 
     def __init__(self, g: Geometry, material: Material = Material(), *,
                  n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
-                 backend: str = "auto", linear_solver: str = "qdldl"):
+                 wall_growth: float = WALL_GROWTH, backend: str = "auto",
+                 linear_solver: str = "qdldl"):
         """``linear_solver``: "qdldl" (LDL^T of the condensed stiffness, compiled backend) or
-        "superlu" (LU; the baseline benchmarks compare against)."""
+        "superlu" (LU; the baseline benchmarks compare against). ``n_thick``, ``aspect``,
+        ``wall_growth``: the mesh (:func:`geometry.mesh`)."""
         import felupe as fem
 
         self.g, self.material = g, material
-        m = mesh(g, n_thick=n_thick, aspect=aspect)
+        m = mesh(g, n_thick=n_thick, aspect=aspect, wall_growth=wall_growth)
         self.landmarks = m.landmarks
         # felupe's axisymmetric fields take x_1 as the axis and x_2 as the radius: swap (r, z)
         # and reverse the node order to keep the cells counter-clockwise

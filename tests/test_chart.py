@@ -288,10 +288,13 @@ def test_refinement_against_the_shell_model_hits_a_target_it_simulated(chart):
     from snapbench.design.refine import ShellThresholds, refine_design
 
     model = ShellThresholds(2)
-    a, b = model(42.0, 0.13)
-    d = min(chart.invert(a, b), key=lambda d: abs(d.theta_deg - 42.0))
+    a, b = model(30.0, 0.15)
+    d = min(chart.invert(a, b), key=lambda d: abs(d.theta_deg - 30.0))
+    assert abs(d.ts_over_ro - 0.15) > 0.01  # the 2-across model is not the chart's
     r = refine_design(chart, d, (a, b), model=model)
     assert r.converged, r
+    # the source geometry is the (locally unique) answer
+    assert abs(r.theta_deg - 30.0) < 0.3 and abs(r.ts_over_ro - 0.15) < 0.002
     assert r.p_max_over_g == pytest.approx(a, rel=0.01)
     assert r.p_min_over_g == pytest.approx(b, rel=0.01, abs=1e-4)
     assert model(r.theta_deg, r.ts_over_ro) == (r.p_max_over_g, r.p_min_over_g)
