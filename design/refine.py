@@ -142,13 +142,31 @@ def refine_design(chart, design, target, model: Model | None = None, **kw) -> Re
     return _run(_job(chart, design, target, model, kw))
 
 
-def refine_designs(chart, pairs, *, workers: int = 2, **kw) -> list[Refined]:
+def refine_designs(chart, pairs, *, workers: int = 2, progress: bool = False,
+                   **kw) -> list[Refined]:
     """``refine_design`` with the shell model for each (design, target) of ``pairs``,
-    ``workers`` at a time (one process each, one thread per process)."""
+    ``workers`` at a time (one process each, one thread per process), in the order given;
+    ``progress``: a bar on stderr, one tick per design."""
+    from concurrent.futures import as_completed
+
+    from tqdm import tqdm
+
     from .study import shell_pool
 
     jobs = [_job(chart, d, t, None, kw) for d, t in pairs]
+    bar = tqdm(total=len(jobs), unit="design", desc="refine", disable=not progress)
     if workers <= 1 or len(jobs) <= 1:
-        return [_run(j) for j in jobs]
+        out = []
+        for j in jobs:
+            out.append(_run(j))
+            bar.update(1)
+        bar.close()
+        return out
     with shell_pool(min(workers, len(jobs))) as pool:
-        return list(pool.map(_run, jobs))
+        futures = {pool.submit(_run, j): k for k, j in enumerate(jobs)}
+        out = [None] * len(jobs)
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            bar.update(1)
+    bar.close()
+    return out

@@ -495,7 +495,8 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
                        f"{chart.provenance.get('mesh', 4)}, a PV cycle per iteration) ...",
                        err=True)
         target = (pmax / g_kpa, pmin / g_kpa)
-        refined = refine_designs(chart, [(d, target) for d in designs], workers=workers)
+        refined = refine_designs(chart, [(d, target) for d in designs], workers=workers,
+                                 progress=True)
         designs = [replace(chart.design(r.theta_deg, r.ts_over_ro, ro), g_kpa=g_kpa)
                    for r in refined]
         sims = [{"p_max_over_g": r.p_max_over_g, "p_min_over_g": r.p_min_over_g,
