@@ -27,7 +27,7 @@ from ._axisym import Compiled, Condensed, parity
 from ._fourier import first_loss
 from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError, mesh
 
-MODEL_VERSION = "shell-4"  # bump when a change alters results (the study cache keys on it)
+MODEL_VERSION = "shell-5"  # bump when a change alters results (the study cache keys on it)
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
 
 
@@ -69,7 +69,9 @@ class Curve:
 
     geometry: Geometry
     material: Material
-    infl: dict  # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (elastic energy, mJ) on inflation
+    # "p" (kPa), "v" (mm^3 added), "y" (mm), "u" (elastic energy, mJ) on inflation, and
+    # "fold": 1 where the cavity surface crosses itself (the model has no self-contact)
+    infl: dict
     defl: dict  # the same along the deflation stroke, from the largest volume back to zero
     v0: float  # cavity volume of the stress-free state, mm^3
     v_snap_infl: float | None  # isochoric threshold on inflation (first turning in V), mm^3
@@ -231,6 +233,13 @@ class ShellModel:
             return float("nan")
         return self._c.evaluate(self._put(x), False)
 
+    def cavity_crossings(self, x: np.ndarray) -> int:
+        """How often the deformed cavity surface crosses itself at displacement x: where a
+        fold has pushed one part of it through another. The model has no self-contact, so
+        such a state is one a real shell cannot take (S4.5's folds on deflation)."""
+        u = self._put(x)
+        return surface_crossings(self.rz[self.path_nodes] + u[self.path_nodes, ::-1])
+
     def apex_y(self) -> float:
         """Axial displacement of the cap's top on the axis (mm)."""
         return float(self.u.values[self.apex, 0])
@@ -253,6 +262,21 @@ class _Whole:
 
     def row(self, c, r, with_residual=True):
         return c, r
+
+
+def surface_crossings(pts: np.ndarray) -> int:
+    """Proper crossings between non-adjacent segments of the polyline through ``pts``
+    (n, 2): 0 for a simple curve."""
+    a, d = pts[:-1], np.diff(pts, axis=0)
+    n = len(a)
+    i, j = np.triu_indices(n, 2)
+    r, s, q = d[i], d[j], a[j] - a[i]
+    den = r[:, 0] * s[:, 1] - r[:, 1] * s[:, 0]
+    ok = np.abs(den) > 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (q[:, 0] * s[:, 1] - q[:, 1] * s[:, 0]) / den
+        w = (q[:, 0] * r[:, 1] - q[:, 1] * r[:, 0]) / den
+    return int(np.count_nonzero(ok & (t > 0) & (t < 1) & (w > 0) & (w < 1)))
 
 
 def _newton_step(L, c, r1: float, r2: float, residual: bool = True):
@@ -590,14 +614,16 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     ro3, G = T.ro3, T.G
     x = np.zeros(model.n)
     v0 = model.volume(x)
-    rows = {"infl": [(0.0, 0.0, 0.0, 0.0)], "defl": []}
+    rows = {"infl": [(0.0, 0.0, 0.0, 0.0, 0.0)], "defl": []}
     notes: list = []
 
     strain = [0.0]
 
     def row(s):
-        strain[0] = max(strain[0], model._c.max_strain(model._put(s.x)))
-        return (s.p, s.v - v0, model.apex_y(), model.energy(s.x))
+        u = model._put(s.x)
+        strain[0] = max(strain[0], model._c.max_strain(u))
+        return (s.p, s.v - v0, model.apex_y(), model.energy(s.x),
+                float(model.cavity_crossings(s.x) > 0))
 
     kept = {"infl": [], "defl": []}  # the equilibria, for the Fourier-mode check
 
@@ -668,7 +694,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
             a, b = d[-2], d[-1]
             f = a[1] / (a[1] - b[1])
-            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4))
+            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4)) + (a[4],)
         closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
     for v, p, sign in T.bifurcations:
         notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
@@ -684,8 +710,9 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
     for name, r in rows.items():
-        arr = np.array(r, dtype=float).reshape(-1, 4)
-        out[name] = {"p": arr[:, 0], "v": arr[:, 1], "y": arr[:, 2], "u": arr[:, 3]}
+        arr = np.array(r, dtype=float).reshape(-1, 5)
+        out[name] = {"p": arr[:, 0], "v": arr[:, 1], "y": arr[:, 2], "u": arr[:, 3],
+                     "fold": arr[:, 4]}
     if not np.all(np.isfinite(out["infl"]["u"])):
         # no energy evaluation (Ogden): the pressure's work, equal to it on quasi-static paths
         u0 = 0.0
@@ -771,7 +798,9 @@ def thresholds(c: Curve) -> dict:
     first, else 1. Load sensitivity (eq. 8, S6): dp/dF_y = dy/dV at p_max and at p_min, given
     as r_o^2 dp/dF_y. The stroke of the isochoric snap itself is ``dy_snap_over_ro``; S8's
     stroke, the apex travel from the state at p_max to the state at p_min, is
-    ``dy_states_over_ro``.
+    ``dy_states_over_ro``. ``p_min_folded``: whether the cavity surface crosses itself in the
+    state at p_min (a fold a real shell's self-contact would stop: the model has none), and
+    ``fold_share_defl`` the share of deflation states where it does.
     """
     G, ro = c.material.g_kpa, c.geometry.ro_mm
     ro3 = ro ** 3
@@ -779,7 +808,7 @@ def thresholds(c: Curve) -> dict:
             "stroke_pmax_over_ro", "v_pmax_over_ro3", "dy_snap_over_ro", "dv_pmax_over_ro3",
             "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
             "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro",
-            "strain_max")
+            "strain_max", "p_min_folded", "fold_share_defl")
     if c.modes:
         keys += tuple(f"{q}_asym_{name}{unit}" for name in ("infl", "defl")
                       for q, unit in (("n", ""), ("v", "_over_ro3"), ("p", "_over_g")))
@@ -820,6 +849,8 @@ def thresholds(c: Curve) -> dict:
         i, vx, px = down
         out["p_min_over_g"], out["v_pmin_over_ro3"] = px / G, vx / ro3
         out["dpdf_pmin_ro2"] = slope(fd, i) * ro ** 2
+        if "fold" in fd:
+            out["p_min_folded"] = bool(fd["fold"][i])
         if y_pmax is not None:  # S8: the apex's travel between the two thresholds' states
             y_pmin = float(np.interp(-vx, -fd["v"][:i + 2], fd["y"][:i + 2]))
             out["dy_states_over_ro"] = (y_pmin - y_pmax) / ro
@@ -840,6 +871,8 @@ def thresholds(c: Curve) -> dict:
     if c.v_snap_defl is not None:
         out["v_min_over_ro3"] = c.v_snap_defl / ro3
     out["strain_max"] = c.strain_max
+    if "fold" in fd and fd["fold"].size:
+        out["fold_share_defl"] = float(np.mean(fd["fold"]))
     for name, (n, v, p) in c.asym.items():
         out[f"n_asym_{name}"] = n
         out[f"v_asym_{name}_over_ro3"] = v / ro3

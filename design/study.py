@@ -62,8 +62,9 @@ def grid_points(theta=DEFAULT_GRID["theta_deg"], ts=DEFAULT_GRID["ts_over_ro"],
 def curve_record(curve) -> dict:
     """What :func:`thresholds` needs of a curve, as JSON (the cache keeps it, so that the
     thresholds can be recomputed without simulating again)."""
-    return {"infl": {k: np.round(curve.infl[k], 10).tolist() for k in "pvyu"},
-            "defl": {k: np.round(curve.defl[k], 10).tolist() for k in "pvyu"},
+    keys = ("p", "v", "y", "u", "fold")
+    return {"infl": {k: np.round(curve.infl[k], 10).tolist() for k in keys if k in curve.infl},
+            "defl": {k: np.round(curve.defl[k], 10).tolist() for k in keys if k in curve.defl},
             "v_snap_infl": curve.v_snap_infl, "v_snap_defl": curve.v_snap_defl,
             "dy_snap": curve.dy_snap, "v0": curve.v0, "asym": curve.asym,
             "modes": list(curve.modes), "strain_max": curve.strain_max}

@@ -310,3 +310,23 @@ def test_domain_edges_complete_and_close(theta, ts):
         assert r["p_max_over_g"] is None and any("no turning point" in n for n in r["notes"])
     else:
         assert r["p_max_over_g"] > 0
+
+
+def test_surface_crossings_count_where_a_polyline_passes_through_itself():
+    from snapbench.design.shell import surface_crossings
+
+    assert surface_crossings(np.array([[0, 0], [1, 1], [2, 0], [3, 1]], float)) == 0
+    assert surface_crossings(np.array([[0, 0], [1, 1], [1, 0], [0, 1]], float)) == 1
+    # a loop, as a fold pushed through itself draws it
+    loop = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, -1], [3, -1]], float)
+    assert surface_crossings(loop) == 1
+    assert surface_crossings(loop[:4]) == 0  # touching ends of neighbours do not count
+
+
+@pytest.mark.parametrize("theta,ts,folded", [(55, 0.20, True), (25, 0.12, False)])
+def test_folds_that_cross_the_cavity_surface_are_flagged(theta, ts, folded):
+    # steep thick cones fold at the inner hinge on deflation, and the fold passes through the
+    # cavity surface (no self-contact); a shallow one does not fold
+    r = thresholds(simulate(ShellModel(Geometry(theta, ts * 10), n_thick=2)))
+    assert r["p_min_folded"] is folded
+    assert (r["fold_share_defl"] > 0.5) is folded
