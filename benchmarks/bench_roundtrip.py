@@ -51,7 +51,8 @@ def main(n: int = 20, seed: int = 1) -> None:
 
     chart_ok = ref_ok = 0
     for (d, (a, b)), r in zip(pairs, refined):
-        th0, ts0, pm0, pn0 = r.history[0]
+        th0, ts0, pm0, pn0 = (r.history[0] if r.history
+                              else (d.theta_deg, d.ts_over_ro, None, None))
         e0 = (err(pm0, a), err(pn0, b))
         e1 = (err(r.p_max_over_g, a), err(r.p_min_over_g, b))
         chart_ok += all(abs(e) <= 0.05 for e in e0)

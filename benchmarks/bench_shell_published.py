@@ -120,6 +120,16 @@ def grid_check(path) -> None:
           f"{len(pts)} points; our boundary, the best single threshold, is {best[1]:.2f} "
           f"({e * 100:+.0f} %; within 10 %: {'yes' if abs(e) <= 0.10 else 'no'}), separating "
           f"{best[0]}")
+    # the model has no self-contact: where a fold pushes the cavity surface through itself,
+    # the state at p_min is not one a real shell can take
+    flagged = [p for p in ok if p.get("p_min_folded") is not None]
+    if flagged:
+        fold = [p for p in flagged if p["p_min_folded"]]
+        neg = [p for p in flagged if p["p_min_over_g"] < 0]
+        print(f"  p_min state folded through itself at {len(fold)} of {len(flagged)} points; "
+              f"at {sum(p['p_min_folded'] for p in neg)} of our {len(neg)} bistable ones; "
+              f"median share of folded deflation states "
+              f"{sorted(p['fold_share_defl'] for p in flagged)[len(flagged) // 2]:.2f}")
     chart = Chart.load(path)
     s_max, s_min = table_s5_orderings(chart)
     print(f"  Table S5 geometries: s_max {' '.join(s_max)} (paper G4 A4 D4 B4 C5 D5), "

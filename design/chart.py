@@ -37,6 +37,9 @@ QUANTITIES = {
     # below 1 where the cone buckles out of axisymmetry before its axisymmetric p_max: the
     # chart's p_max there is an upper bound (docs/shell-model.md, 3D stability)
     "buckle": ("p_buckle_over_pmax", r"$p$ at first 3D instability $/\,p_{max}$", False),
+    # 1 where the state at p_min has its cavity surface pushed through itself by a fold (the
+    # model has no self-contact), so p_min there is not a real shell's; smoothed, a share
+    "fold": ("p_min_folded", r"$p_{min}$ state folded through itself", False),
 }
 
 

@@ -50,8 +50,9 @@ def plot_s24(cells: list[dict], path: str | Path) -> None:
 def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), markers=(),
                reference=(), ro_mm: float | None = None, g_kpa: float | None = None) -> None:
     """The selection chart in the style of Fig. 3B / S17-S20: contours of each quantity over
-    (theta_s, t_s/r_o), the region's boundary, the bistable part hatched (p_min < 0), the
-    study's points, and an inset of the achievable (p_max, p_min) range. ``markers``:
+    (theta_s, t_s/r_o), the region's boundary, the bistable part hatched (p_min < 0), on the
+    p_min chart the part whose p_min state is folded through itself, the study's points, and
+    an inset of the achievable (p_max, p_min) range. ``markers``:
     (label, theta_deg, ts_over_ro) to place, as in Fig. S25; ``reference``: the same, drawn
     in grey (the paper's geometries, to compare). PNG or SVG by the suffix."""
     import matplotlib
@@ -84,6 +85,13 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
             ax.contourf(T, S, np.where(pmin < 0, 1.0, np.nan), levels=[0.5, 1.5],
                         hatches=["//"], colors="none")
             ax.contour(T, S, pmin, levels=[0.0], colors="w", linewidths=1.2, linestyles="--")
+        if name == "p_min" and "fold" in chart.quantities:
+            # where the p_min state is folded through itself (no self-contact in the model)
+            F = chart.field("fold")[2]
+            if np.nanmax(F) >= 0.5:
+                ax.contour(T, S, F, levels=[0.5], colors="m", linewidths=1.2, linestyles=":")
+                ax.text(0.02, 0.02, "dotted magenta: p_min state folded through itself",
+                        transform=ax.transAxes, fontsize=6, color="m")
         for b in chart.boundary:
             ax.plot(lo[0] + b[:, 0] * span[0], lo[1] + b[:, 1] * span[1], "r-", lw=1.5)
         pts = np.array([[p["theta_deg"], p["ts_over_ro"]] for p in chart.points])

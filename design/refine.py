@@ -27,7 +27,7 @@ class Refined:
     p_max_over_g: float | None  # simulated there
     p_min_over_g: float | None
     converged: bool
-    iterations: int  # simulations run
+    iterations: int  # simulations run (a failed one included)
     reason: str = ""  # why it stopped short, when it did
     history: list = field(default_factory=list)  # (theta, t_s/r_o, p_max/G, p_min/G) per run
 
@@ -60,7 +60,11 @@ def refine(theta_deg: float, ts_over_ro: float, jacobian, target, model: Model, 
     f_old = x_old = None
     reason = ""
     for it in range(1, max_iter + 1):
-        p = model(float(x[0]), float(x[1]))
+        try:
+            p = model(float(x[0]), float(x[1]))
+        except Exception as e:  # a snap that does not come to rest, a bad geometry: say so
+            reason = f"the simulation at ({x[0]:.2f} deg, {x[1]:.4f}) failed: {e}"
+            break
         hist.append((float(x[0]), float(x[1]), *p))
         if on_target(p, target, rtol, atol):
             return Refined(*x, *p, True, it, "", hist)
@@ -92,6 +96,8 @@ def refine(theta_deg: float, ts_over_ro: float, jacobian, target, model: Model, 
             reason = "the next step leaves the domain"
             break
         x_old, f_old, x = x, f, x_new
+    if not hist:
+        return Refined(theta_deg, ts_over_ro, None, None, False, 1, reason, hist)
     best = min(hist, key=lambda h: math.inf if None in h[2:] else
                max(abs(a - t) / max(rtol * abs(t), atol) for a, t in zip(h[2:], target)))
     return Refined(best[0], best[1], best[2], best[3], False, len(hist), reason, hist)

@@ -497,12 +497,12 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
         target = (pmax / g_kpa, pmin / g_kpa)
         refined = refine_designs(chart, [(d, target) for d in designs], workers=workers,
                                  progress=True)
-        designs = [replace(chart.design(r.theta_deg, r.ts_over_ro, ro), g_kpa=g_kpa)
-                   for r in refined]
         sims = [{"p_max_over_g": r.p_max_over_g, "p_min_over_g": r.p_min_over_g,
                  "converged": r.converged, "iterations": r.iterations, "reason": r.reason,
-                 "chart_theta_deg": r.history[0][0], "chart_ts_over_ro": r.history[0][1]}
-                for r in refined]
+                 "chart_theta_deg": d.theta_deg, "chart_ts_over_ro": d.ts_over_ro}
+                for d, r in zip(designs, refined)]
+        designs = [replace(chart.design(r.theta_deg, r.ts_over_ro, ro), g_kpa=g_kpa)
+                   for r in refined]
     designs = [asdict(d) | ({"simulated": s} if s else {}) for d, s in zip(designs, sims)]
     if as_json:
         click.echo(json.dumps({"designs": designs}))

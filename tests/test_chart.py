@@ -318,3 +318,33 @@ def test_invert_cli_refine_json(chart):
                               "--dvmax", "500uL", "--dvmin", "300uL", "--refine"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "--refine" in r.stderr
+
+
+def test_the_fold_chart_marks_the_steep_thick_cones(chart):
+    # where the state at p_min has its cavity surface folded through itself (no contact)
+    assert chart.value("fold", 52.5, 0.18) > 0.9
+    assert chart.value("fold", 22.5, 0.10) < 0.1
+
+
+def test_refinement_survives_a_failing_simulation(chart):
+    from snapbench.design.refine import refine_design
+    from snapbench.design.shell import SolverError
+
+    d = chart.invert(0.03, 0.008)[0]
+    calls = []
+
+    def fails_second_time(t, s):
+        calls.append((t, s))
+        if len(calls) == 2:
+            raise SolverError("the snap did not come to rest")
+        return (0.033, 0.009)
+
+    r = refine_design(chart, d, (0.03, 0.008), model=fails_second_time)
+    assert not r.converged and "did not come to rest" in r.reason
+    assert (r.theta_deg, r.ts_over_ro) == calls[0] and r.p_max_over_g == 0.033
+
+    def always_fails(t, s):
+        raise SolverError("no")
+
+    r = refine_design(chart, d, (0.03, 0.008), model=always_fails)
+    assert not r.converged and r.p_max_over_g is None and "failed" in r.reason
