@@ -59,7 +59,9 @@ def refine(theta_deg: float, ts_over_ro: float, jacobian, target, model: Model, 
     hist = []
     f_old = x_old = None
     reason = ""
+    runs = 0
     for it in range(1, max_iter + 1):
+        runs = it
         try:
             p = model(float(x[0]), float(x[1]))
         except Exception as e:  # a snap that does not come to rest, a bad geometry: say so
@@ -97,10 +99,10 @@ def refine(theta_deg: float, ts_over_ro: float, jacobian, target, model: Model, 
             break
         x_old, f_old, x = x, f, x_new
     if not hist:
-        return Refined(theta_deg, ts_over_ro, None, None, False, 1, reason, hist)
+        return Refined(theta_deg, ts_over_ro, None, None, False, runs, reason, hist)
     best = min(hist, key=lambda h: math.inf if None in h[2:] else
                max(abs(a - t) / max(rtol * abs(t), atol) for a, t in zip(h[2:], target)))
-    return Refined(best[0], best[1], best[2], best[3], False, len(hist), reason, hist)
+    return Refined(best[0], best[1], best[2], best[3], False, runs, reason, hist)
 
 
 @dataclass(frozen=True)

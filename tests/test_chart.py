@@ -340,7 +340,7 @@ def test_refinement_survives_a_failing_simulation(chart):
         return (0.033, 0.009)
 
     r = refine_design(chart, d, (0.03, 0.008), model=fails_second_time)
-    assert not r.converged and "did not come to rest" in r.reason
+    assert not r.converged and "did not come to rest" in r.reason and r.iterations == 2
     assert (r.theta_deg, r.ts_over_ro) == calls[0] and r.p_max_over_g == 0.033
 
     def always_fails(t, s):
