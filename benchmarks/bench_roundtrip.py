@@ -29,11 +29,7 @@ def main(n: int = 20, seed: int = 1) -> None:
         a, b = float(chart.value("p_max", t, s)), float(chart.value("p_min", t, s))
         if np.isfinite(a) and np.isfinite(b) and b > 0.05 * a:
             targets.append((a, b))
-    pairs, owners = [], []
-    for k, tgt in enumerate(targets):
-        for d in chart.invert(*tgt):
-            pairs.append((d, tgt))
-            owners.append(k)
+    pairs = [(d, tgt) for tgt in targets for d in chart.invert(*tgt)]
     t0 = time.perf_counter()
     refined = refine_designs(chart, pairs, workers=2)
     wall = time.perf_counter() - t0

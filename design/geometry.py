@@ -151,7 +151,7 @@ def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_AS
     n_cone = max(6, math.ceil(cone_len / (aspect * h)))
     n_cap = max(2, math.ceil(rl / (aspect * h)))
     # the wall only carries the hinge: cells as fine as the shell's at the hinge, widening
-    # away from it (a uniform wall costs a fifth to a half more dofs for 0.2-0.35 % of p_max)
+    # away from it (a uniform wall costs a fifth to a half more dofs for 0.21-0.33 % of p_max)
     su = _graded(tw, 1.2 * h, wall_growth)
     n_tw = len(su) - 1
     n_wall = max(2, math.ceil(zw / (aspect * tw / n_tw)))
