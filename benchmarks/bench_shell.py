@@ -3,7 +3,8 @@
 Mesh study at (46 deg, t_s/r_o 0.144), elements 3x as long as thick: p_max/G (inflation to
 p_max) at 2, 4, 6 and 8 elements across the shell, each at two step sizes; the change from the
 next coarser mesh is the error estimate, and the default mesh is the coarsest whose next
-refinement changes p_max by less than 1 %. The same meshes through whole cycles show what the
+refinement changes p_max by less than 1 %; then the default thickness mesh refined along the
+shell (elements 2, 1.5 and 1 times as long as thick). The same meshes through whole cycles show what the
 deflation thresholds do under refinement (they do not converge: docs/shell-model.md, "What
 p_min is"). Then one whole cycle (both strokes, every snap) at the default mesh: the compiled
 kernel on every core, then on one thread, then factorised by LU instead of LDL^T, and felupe
@@ -42,6 +43,7 @@ def main() -> None:
         print(f"| {nt} | {m.n} | {row[0]:.5f} | {change} | {row[1]:.1f} | {row[2]:.5f} | "
               f"{row[3]:.1f} |")
         prev = row[0]
+    along_the_shell(g)
     cycle_mesh_study(g)
     wall_grading()
     factorisations(g)
@@ -67,6 +69,24 @@ def main() -> None:
           f"{one / times['compiled, LDL^T']:.2f}x faster than on one; on one thread, LDL^T "
           f"{times['compiled, LU, one thread'] / one:.2f}x faster than LU, and compiled "
           f"(condensed, LDL^T) {times['felupe'] / one:.1f}x faster than felupe")
+
+
+def along_the_shell(g: Geometry) -> None:
+    """Refinement along the shell at the default thickness mesh: elements 3 (the default),
+    2, 1.5 and 1 times as long as thick; p_max/G (inflation to p_max) and its change from the
+    default."""
+    print(f"\n| elements {DEFAULT_MESH} across, length / thickness | dofs | p_max/G | "
+          "change from 3 | seconds |")
+    print("|---|---|---|---|---|")
+    ref = None
+    for aspect in (3.0, 2.0, 1.5, 1.0):
+        t0 = time.perf_counter()
+        m = ShellModel(g, aspect=aspect)
+        pm = thresholds(simulate(m, until="pmax"))["p_max_over_g"]
+        ref = pm if ref is None else ref
+        change = "—" if aspect == 3.0 else f"{(pm - ref) / ref * 100:+.2f} %"
+        print(f"| {aspect:g} | {m.n} | {pm:.5f} | {change} | {time.perf_counter() - t0:.1f} |",
+              flush=True)
 
 
 def cycle_mesh_study(g: Geometry) -> None:
