@@ -266,14 +266,13 @@ def scatter(values, index, out):
             out[k] += values[i]
 
 
-def _pattern(cell_dofs, edge_dofs, n, *more):
-    """CSR sparsity of the matrix that cell blocks (rows of ``cell_dofs``, -1 = not in it),
-    cavity-edge blocks (``edge_dofs``) and any further block arrays (``more``: the contact
-    triples) assemble into (n x n): (index of every block entry in the CSR data, -1 where
-    dropped; column indices; row pointers)."""
-    blocks = (cell_dofs, edge_dofs) + more
-    rows = np.concatenate([np.repeat(b, b.shape[1], axis=1).ravel() for b in blocks])
-    cols = np.concatenate([np.tile(b, (1, b.shape[1])).ravel() for b in blocks])
+def _pattern(cell_dofs, edge_dofs, n):
+    """CSR sparsity of the matrix that cell blocks (rows of ``cell_dofs``, -1 = not in it) and
+    cavity-edge blocks (``edge_dofs``) assemble into (n x n): (index of every block entry in
+    the CSR data, -1 where dropped; column indices; row pointers)."""
+    k, j = cell_dofs.shape[1], edge_dofs.shape[1]
+    rows = np.r_[np.repeat(cell_dofs, k, axis=1).ravel(), np.repeat(edge_dofs, j, axis=1).ravel()]
+    cols = np.r_[np.tile(cell_dofs, (1, k)).ravel(), np.tile(edge_dofs, (1, j)).ravel()]
     keep = (rows >= 0) & (cols >= 0)
     uniq, inv = np.unique((rows * n + cols)[keep], return_inverse=True)
     index = np.full(rows.size, -1, dtype=np.int64)
@@ -312,27 +311,10 @@ class Compiled:
         nedge = self.path.size // 2
         epath = np.stack([self.path[0:-2:2], self.path[1:-1:2], self.path[2::2]], axis=1)
         pdof = (2 * epath[:, :, None] + np.arange(2)).reshape(nedge, 6)
-        # self-contact of the cavity surface (design/_contact.py): node-segment triples
-        self.contact = bool(getattr(model, "contact", False))
-        if self.contact:
-            from . import _contact
-
-            ts, nt = model.g.ts_mm, model.n_thick
-            self.triples, self.c_weight = _contact.candidates(model.rz[self.path], 4.0 * ts)
-            self.c_k = _contact.KAPPA * self.mu / (ts / nt)
-            self.c_depth = 0.5 * ts
-            self.c_eps = _contact.EPS * ts / nt
-        else:
-            self.triples, self.c_weight = np.zeros((0, 3), np.int64), np.zeros(0)
-        ntri = self.triples.shape[0]
-        tdof = (2 * self.path[self.triples][:, :, None] + np.arange(2)).reshape(ntri, 6)
-        self.fc_index = free[tdof].ravel()
-        self.k_index, *self._pattern = _pattern(free[edof], free[pdof], n, free[tdof])
+        self.k_index, *self._pattern = _pattern(free[edof], free[pdof], n)
         self.vals = np.empty(self.k_index.size)
         self.ke = self.vals[:ncell * 324].reshape(ncell, 18, 18)
-        self.hess = self.vals[ncell * 324:ncell * 324 + nedge * 36].reshape(nedge, 6, 6)
-        self.kc = self.vals[ncell * 324 + nedge * 36:].reshape(ntri, 6, 6)
-        self.fcon = np.zeros((ntri, 6))
+        self.hess = self.vals[ncell * 324:].reshape(nedge, 6, 6)
         self.fe = np.empty((ncell, 18))
         self.grad = np.empty((self.path.size, 2))
         self.data = np.empty(self._pattern[0].size)
@@ -351,13 +333,10 @@ class Compiled:
         b_of[self.b_free] = np.arange(nb)
         b_of_full = np.where(free >= 0, b_of[np.maximum(free, 0)], -1)
         self.b_local = np.ascontiguousarray(b_of_full[edof[:, :16]])
-        self.kr_index, *self._pattern_r = _pattern(self.b_local, b_of_full[pdof], nb,
-                                                   b_of_full[tdof])
-        self.fcr_index = b_of_full[tdof].ravel()
+        self.kr_index, *self._pattern_r = _pattern(self.b_local, b_of_full[pdof], nb)
         self.vals_r = np.empty(self.kr_index.size)
         self.ke_r = self.vals_r[:ncell * 256].reshape(ncell, 16, 16)
-        self.hess_r = self.vals_r[ncell * 256:ncell * 256 + nedge * 36].reshape(nedge, 6, 6)
-        self.kc_r = self.vals_r[ncell * 256 + nedge * 36:].reshape(ntri, 6, 6)
+        self.hess_r = self.vals_r[ncell * 256:].reshape(nedge, 6, 6)
         self.fe_r = np.empty((ncell, 16))
         self.fe_r_index = self.b_local.ravel()
         self.kcc_inv = np.empty((ncell, 2, 2))
@@ -381,33 +360,16 @@ class Compiled:
         """Cell forces (and stiffnesses) at nodal displacements u_full (nnode, 2)."""
         self.energy = cells(u_full, self.conn, self.dhdX, self.h, self.R, self.dA, self.V,
                             self.mu, self.bulk, want_k, self.fe, self.ke, get_num_threads())
-        if self.contact:
-            from ._contact import evaluate
-
-            self.energy += evaluate(self.points + u_full, self.path, self.triples,
-                                    self.c_weight, self.c_k, self.c_depth, self.c_eps, want_k,
-                                    self.fcon, self.kc)
         return self.energy
-
-    def contact_force(self) -> np.ndarray | None:
-        """The contact forces on the free dofs from the last :meth:`evaluate` (None without
-        contact)."""
-        if not self.contact:
-            return None
-        out = np.empty(self.n)
-        scatter(self.fcon.ravel(), self.fc_index, out)
-        return out
 
     def max_strain(self, u_full: np.ndarray) -> float:
         """Largest principal logarithmic strain at u_full (S4.4 quotes 0.37 for Fig. 2A)."""
         return max_log_strain(u_full, self.conn, self.dhdX, self.h, self.R)
 
     def internal_force(self) -> np.ndarray:
-        """Cell (and contact) forces on the free dofs from the last :meth:`evaluate`."""
         out = np.empty(self.n)
         scatter(self.fe.ravel(), self.fe_index, out)
-        fc = self.contact_force()
-        return out if fc is None else out + fc
+        return out
 
     def cavity(self, u_full: np.ndarray, want_h: bool) -> float:
         """Cavity volume (mm^3); its gradient and (if want_h) Hessian are kept."""
@@ -558,7 +520,6 @@ class Condensed:
                                c.fc)
         c.hess_r[:] = c.hess
         c.hess_r *= -p
-        c.kc_r[:] = c.kc
         data = np.empty(len(c._pattern_r[0]))
         scatter(c.vals_r, c.kr_index, data)
         b = c.b_free
@@ -568,10 +529,6 @@ class Condensed:
         self._K = None
         r = np.empty(c.nb)
         scatter(c.fe_r.ravel(), c.fe_r_index, r)
-        if c.contact:
-            rc = np.empty(c.nb)
-            scatter(c.fcon.ravel(), c.fcr_index, rc)
-            r += rc
         self.r = r - p * g[b] + (0.0 if force is None else force[b])
         self.g = g[b]
         self.c = c

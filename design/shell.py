@@ -95,15 +95,13 @@ class ShellModel:
     def __init__(self, g: Geometry, material: Material = Material(), *,
                  n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
                  wall_growth: float = WALL_GROWTH, backend: str = "auto",
-                 linear_solver: str = "qdldl", contact: bool = False):
+                 linear_solver: str = "qdldl"):
         """``linear_solver``: "qdldl" (LDL^T of the condensed stiffness, compiled backend) or
         "superlu" (LU; the baseline benchmarks compare against). ``n_thick``, ``aspect``,
-        ``wall_growth``: the mesh (:func:`geometry.mesh`). ``contact``: a penalty against
-        the cavity surface passing through itself (design/_contact.py; compiled backend)."""
+        ``wall_growth``: the mesh (:func:`geometry.mesh`)."""
         import felupe as fem
 
         self.g, self.material = g, material
-        self.n_thick, self.contact = int(n_thick), bool(contact)
         m = mesh(g, n_thick=n_thick, aspect=aspect, wall_growth=wall_growth)
         self.landmarks = m.landmarks
         # felupe's axisymmetric fields take x_1 as the axis and x_2 as the radius: swap (r, z)
@@ -142,9 +140,6 @@ class ShellModel:
         if backend == "compiled" and material.model != "neo-hooke":
             raise GeometryError("the compiled backend evaluates neo-Hooke only; "
                                 "use backend='felupe' for Ogden")
-        if contact and backend != "compiled":
-            raise GeometryError("self-contact is evaluated by the compiled backend only "
-                                "(neo-Hooke)")
         self.backend = backend
         if linear_solver not in ("qdldl", "superlu"):
             raise GeometryError(f"unknown linear solver {linear_solver!r}: qdldl or superlu")
@@ -244,10 +239,6 @@ class ShellModel:
         such a state is one a real shell cannot take (S4.5's folds on deflation)."""
         u = self._put(x)
         return surface_crossings(self.rz[self.path_nodes] + u[self.path_nodes, ::-1])
-
-    def contacts(self) -> np.ndarray:
-        """Which node-segment pairs of the self-contact touched at the last evaluation."""
-        return np.abs(self._c.fcon).sum(axis=1) > 0
 
     def apex_y(self) -> float:
         """Axial displacement of the cap's top on the axis (mm)."""
@@ -534,24 +525,16 @@ class _Tracer:
         probe = 0.05 * m.g.ro_mm  # try to come to rest once this slow (mm per time step)
         for _ in range(max_steps):
             vt = s.v + dv * min(1.0, (t + dt) / ramp)
-
-            def state(un, pn):
-                """(error, acceleration, velocity, inertia force, volume error) at (un, pn)."""
+            un, pn, ok = u.copy(), p, False
+            for _it in range(10):
                 a_new = (un - u - dt * vel) / (beta * dt * dt) - (0.5 - beta) / beta * acc
                 v_new = vel + dt * ((1 - gamma) * acc + gamma * a_new)
                 R = m.residual(un, pn)
                 if not np.all(np.isfinite(R)):
-                    return math.inf, a_new, v_new, None, None
+                    break
                 inertia = mass * (a_new + damping * v_new)
                 c1 = m.volume() - vt
-                return self._err(inertia + R, c1), a_new, v_new, inertia, c1
-
-            un, pn, ok = u.copy(), p, False
-            err, a_new, v_new, inertia, c1 = state(un, pn)
-            for _it in range(10):
-                if not math.isfinite(err):
-                    break
-                if err < 100 * self.tol:  # the motion needs no more
+                if self._err(inertia + R, c1) < 100 * self.tol:  # the motion needs no more
                     ok = True
                     break
                 self.newton += 1
@@ -561,24 +544,8 @@ class _Tracer:
                                                 self.fixed, -c1, 0.0)
                 except (RuntimeError, np.linalg.LinAlgError):
                     break
-                touching = m.contacts() if m.contact else None
-                trial = state(un + du, pn + dp)
-                if m.contact and not np.array_equal(touching, m.contacts()):
-                    # a contact coming on or off within the step can make the full step
-                    # overshoot and Newton cycle between the two: halve it while that helps
-                    step = 1.0
-                    for _ls in range(4):
-                        if trial[0] < err:
-                            break
-                        step *= 0.5
-                        smaller = state(un + step * du, pn + step * dp)
-                        if smaller[0] >= trial[0]:
-                            step *= 2.0
-                            break
-                        trial = smaller
-                    du, dp = step * du, step * dp
-                un, pn = un + du, pn + dp
-                err, a_new, v_new, inertia, c1 = trial
+                un += du
+                pn += dp
             if not ok:
                 dt *= 0.5
                 if dt < 1e-6:
@@ -642,9 +609,6 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     """
     if modes and model.material.model != "neo-hooke":
         raise GeometryError("the Fourier-mode check evaluates neo-Hooke only")
-    if modes and model.contact:
-        raise GeometryError("the Fourier-mode check does not include the self-contact: "
-                            "run it without contact")
     t0 = time.perf_counter()
     T = _Tracer(model, ds_volume, tol, max_iter)
     ro3, G = T.ro3, T.G

@@ -245,12 +245,8 @@ def _length_mm(text: str, name: str) -> float:
 @click.option("--modes", "modes_text", default="", metavar="N[,N...|A-B]",
               help="Also check the path against these non-axisymmetric Fourier modes (e.g. "
                    "1-4): where a 3D shell would first leave it (n_asym_*, v_asym_*, p_asym_*).")
-@click.option("--contact", is_flag=True,
-              help="Keep the cavity surface from passing through itself (a penalty "
-                   "self-contact; slower; docs/shell-model.md: What moves p_min).")
 @_JSON
-def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, contact,
-                    as_json):
+def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, as_json):
     """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
     import json
     import warnings
@@ -264,7 +260,7 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
     warnings.filterwarnings("ignore", module="felupe")
     try:
         geom = Geometry(theta_deg, ts_ratio * ro, ro_mm=ro, ri_mm=0.2 * ro)
-        model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick, contact=contact)
+        model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick)
         curve = simulate(model, modes=modes)
     except GeometryError as e:
         raise BadInput(str(e)) from None
@@ -283,8 +279,7 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
     })
     if out:
         doc = {"params": {"theta_deg": theta_deg, "ts_over_ro": ts_ratio, "ro_mm": ro,
-                          "g_kpa": g_kpa, "mesh": n_thick, "contact": contact,
-                          "model": "snapbench shell",
+                          "g_kpa": g_kpa, "mesh": n_thick, "model": "snapbench shell",
                           "units": {"p": "kPa", "v": "uL", "d": "mm", "ALLIE": "mJ"}},
                "p": {"infl": curve.infl["p"].tolist(), "defl": curve.defl["p"].tolist()},
                "v": {"infl": curve.infl["v"].tolist(), "defl": curve.defl["v"].tolist()},
