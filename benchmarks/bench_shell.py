@@ -44,6 +44,7 @@ def main() -> None:
               f"{row[3]:.1f} |")
         prev = row[0]
     along_the_shell(g)
+    along_the_shell(Geometry(37.8, 1.18))
     cycle_mesh_study(g)
     wall_grading()
     factorisations(g)
@@ -73,20 +74,27 @@ def main() -> None:
 
 def along_the_shell(g: Geometry) -> None:
     """Refinement along the shell at the default thickness mesh: elements 3 (the default),
-    2, 1.5 and 1 times as long as thick; p_max/G (inflation to p_max) and its change from the
-    default."""
-    print(f"\n| elements {DEFAULT_MESH} across, length / thickness | dofs | p_max/G | "
-          "change from 3 | seconds |")
-    print("|---|---|---|---|---|")
+    2, 1.5 and 1 times as long as thick; p_max/G (inflation to p_max), its change from the
+    default, and the pressure where the path first loses stability before it, if it does
+    (the other route through the maximum: docs/shell-model.md, Bifurcations)."""
+    import re
+
+    print(f"\n({g.theta_deg:g}°, {g.ts_mm / g.ro_mm:g}), {DEFAULT_MESH} across:")
+    print("| length / thickness | dofs | p_max/G | change from 3 | loss of stability before "
+          "it, p/G | seconds |")
+    print("|---|---|---|---|---|---|")
     ref = None
     for aspect in (3.0, 2.0, 1.5, 1.0):
         t0 = time.perf_counter()
         m = ShellModel(g, aspect=aspect)
-        pm = thresholds(simulate(m, until="pmax"))["p_max_over_g"]
+        c = simulate(m, until="pmax")
+        pm = thresholds(c)["p_max_over_g"]
         ref = pm if ref is None else ref
         change = "—" if aspect == 3.0 else f"{(pm - ref) / ref * 100:+.2f} %"
-        print(f"| {aspect:g} | {m.n} | {pm:.5f} | {change} | {time.perf_counter() - t0:.1f} |",
-              flush=True)
+        loss = next((re.search(r"p/G = ([0-9.]+)", n).group(1) for n in c.notes
+                     if "loses stability" in n), "none")
+        print(f"| {aspect:g} | {m.n} | {pm:.5f} | {change} | {loss} | "
+              f"{time.perf_counter() - t0:.1f} |", flush=True)
 
 
 def cycle_mesh_study(g: Geometry) -> None:
