@@ -156,6 +156,9 @@ def connect(config: RigConfig, clock: Clock, *, serial_port: str, daqmx, sim=Non
     link = FirmataLink(serial_port, baud=config.arduino.baud,
                        setup_wait_s=config.arduino.setup_wait_s)
     try:
+        # barrier: the board's greeting (protocol version, firmware name), which it sends
+        # before any reply, is handled before anyone reads link.firmware
+        link.sync()
         pump = SyringePump(link, config.pump, clock)
         valve = ProportionalValve(config.valve, clock, link=link, daqmx=daqmx)
         keys = KeyContacts(link, config.keys, clock)
