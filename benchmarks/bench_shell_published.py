@@ -4,7 +4,8 @@ Whole cycles at the four published geometries at the default mesh (that of `desi
 on a pool of 2 processes; prints our value, the published one and whether it is
 within the issue's tolerance (p_max/G 10 %, p_min/G 0.005), the cycle's largest principal
 log strain (S4.4: 0.37 at (46 deg, 0.144)), and draws the four PV curves to
-docs/figures/pv-published.png.
+docs/figures/pv-published.png and each geometry's cross-sections through the cycle to
+docs/figures/shapes-THETA-TS.png.
 
     ./dev bench bench_shell_published
 """
@@ -28,11 +29,19 @@ def one(point):
     from snapbench.design.geometry import Geometry
     from snapbench.design.shell import ShellModel, simulate, thresholds
 
+    from pathlib import Path
+
+    from snapbench.design.figures import plot_shapes
+
     th, ts, _, _ = point
+    model = ShellModel(Geometry(th, ts * 10))
     t0 = time.perf_counter()
-    c = simulate(ShellModel(Geometry(th, ts * 10)))
+    c = simulate(model, keep_states=True)
+    seconds = time.perf_counter() - t0
+    out = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    plot_shapes(model, c, out / f"shapes-{th:g}-{ts:g}.png")
     strokes = {k: (d["v"] / 1000.0, d["p"]) for k, d in (("infl", c.infl), ("defl", c.defl))}
-    return thresholds(c), c.closure_error, time.perf_counter() - t0, strokes
+    return thresholds(c), c.closure_error, seconds, strokes
 
 
 def main() -> None:

@@ -120,3 +120,85 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
         ax.set_title("achievable", fontsize=6)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def plot_shapes(model, curve, path: str | Path) -> None:
+    """The deformed cross-section at the states that make the cycle (PNG or SVG by the suffix):
+    on inflation at p_max, just after the isochoric snap and at the end; on deflation at p_min,
+    just after the snap back and at the end; beside the PV curve with those states marked.
+    The cavity surface is red, magenta where the state's surface crosses itself (a fold the
+    model lets pass through). Needs ``simulate(..., keep_states=True)``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .shell import thresholds
+
+    if not curve.states:
+        raise ValueError("the curve has no states: simulate(..., keep_states=True)")
+    ro, G = model.g.ro_mm, model.material.g_kpa
+    ro3 = ro ** 3
+    t = thresholds(curve)
+
+    def nearest(stroke, v):
+        return int(np.argmin(np.abs(getattr(curve, stroke)["v"] - v * ro3)))
+
+    def after(stroke, v_snap):
+        if v_snap is None:
+            return None
+        v = getattr(curve, stroke)["v"]
+        return min(int(np.argmin(np.abs(v - v_snap))) + 1, v.size - 1)
+
+    picks = [("infl", "p_max", None if t["v_pmax_over_ro3"] is None
+              else nearest("infl", t["v_pmax_over_ro3"])),
+             ("infl", "after ▶", after("infl", curve.v_snap_infl)),
+             ("infl", "end of inflation", curve.infl["v"].size - 1),
+             ("defl", "p_min", None if t["v_pmin_over_ro3"] is None
+              else nearest("defl", t["v_pmin_over_ro3"])),
+             ("defl", "after ◀", after("defl", curve.v_snap_defl)),
+             ("defl", "end of deflation", curve.defl["v"].size - 1)]
+    picks = [p for p in picks if p[2] is not None]
+    fig = plt.figure(figsize=(16, 6.4), constrained_layout=True)
+    gs = fig.add_gridspec(2, 4)
+    pv = fig.add_subplot(gs[:, 0])
+    for stroke, style in (("infl", "C0-"), ("defl", "C1--")):
+        d = getattr(curve, stroke)
+        pv.plot(d["v"] / ro3, d["p"] / G, style, lw=1, label="inflation" if stroke == "infl"
+                else "deflation")
+    pv.set_xlabel("V / r_o³ (added)")
+    pv.set_ylabel("p / G")
+    pv.legend(fontsize=7)
+    rz = model.rz
+    frames = [rz + curve.states[stroke][k][:, ::-1] for stroke, _, k in picks]
+    allp = np.vstack(frames)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = 0.05 * (hi - lo).max()
+    edges = model.fmesh.cells[:, [0, 1, 2, 3, 0]]
+    for i, ((stroke, label, k), pts) in enumerate(zip(picks, frames)):
+        d = getattr(curve, stroke)
+        v, p = d["v"][k] / ro3, d["p"][k] / G
+        folded = bool(d["fold"][k])
+        pv.plot(v, p, "ko", ms=4)
+        pv.annotate(str(i + 1), (v, p), xytext=(3, 3), textcoords="offset points", fontsize=8)
+        ax = fig.add_subplot(gs[i // 3, 1 + i % 3])
+        for e in edges:
+            ax.plot(pts[e, 0], pts[e, 1], "-", color="0.6", lw=0.3)
+        surf = pts[model.path_nodes]
+        ax.plot(surf[:, 0], surf[:, 1], "-", color="m" if folded else "r", lw=1.2)
+        ax.set_aspect("equal")
+        ax.set_xlim(min(lo[0], 0) - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_title(f"{i + 1}  {label}: V/r_o³ {v:.2f}, p/G {p:.4f}"
+                     + ("  (folded through itself)" if folded else ""), fontsize=8,
+                     color="m" if folded else "k")
+        ax.tick_params(labelsize=6)
+        if i % 3 == 0:
+            ax.set_ylabel("z (mm)", fontsize=7)
+        if i // 3 == 1 or len(picks) <= 3:
+            ax.set_xlabel("r (mm)", fontsize=7)
+    fig.suptitle(f"θ_s {model.g.theta_deg:g}°, t_s/r_o {model.g.ts_mm / ro:.3g}: "
+                 "cross-sections (cavity surface in red)", fontsize=9)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -87,6 +87,9 @@ class Curve:
     asym: dict = field(default_factory=dict)
     modes: tuple = ()  # the Fourier modes checked (asym is empty if none lost stability)
     strain_max: float = 0.0  # largest principal logarithmic strain of the recorded states
+    # simulate(keep_states=True): per stroke, the nodal displacements (nnode, 2) as (z, r) in
+    # mm of every recorded state, in the order of the stroke's rows
+    states: dict | None = None
 
 
 class ShellModel:
@@ -588,7 +591,7 @@ class _Tracer:
 
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
              max_iter: int = 8, max_steps: int = 1500, until: str = "cycle",
-             modes: tuple = ()) -> Curve:
+             modes: tuple = (), keep_states: bool = False) -> Curve:
     """The volume-controlled cycle of S3.2 in the model.
 
     Each stroke is traced by pseudo-arclength continuation. Where the volume turns (an
@@ -605,7 +608,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     p_max alone). ``modes`` (e.g. (1, 2, 3, 4)) checks each stroke's equilibria against those
     non-axisymmetric Fourier modes (design/_fourier.py) and records in ``Curve.asym`` where
     each stroke first loses stability to one: where a 3D shell would leave the axisymmetric
-    path (S4.1). It does not change the path.
+    path (S4.1). It does not change the path. ``keep_states`` keeps the displacements of
+    every recorded state in ``Curve.states`` (for :func:`design.figures.plot_shapes`).
     """
     if modes and model.material.model != "neo-hooke":
         raise GeometryError("the Fourier-mode check evaluates neo-Hooke only")
@@ -615,12 +619,15 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     x = np.zeros(model.n)
     v0 = model.volume(x)
     rows = {"infl": [(0.0, 0.0, 0.0, 0.0, 0.0)], "defl": []}
+    shapes = {"infl": [model._put(x).copy()], "defl": []} if keep_states else None
     notes: list = []
 
     strain = [0.0]
 
-    def row(s):
+    def row(s, name):
         u = model._put(s.x)
+        if shapes is not None:
+            shapes[name].append(u.copy())
         strain[0] = max(strain[0], model._c.max_strain(u))
         return (s.p, s.v - v0, model.apex_y(), model.energy(s.x),
                 float(model.cavity_crossings(s.x) > 0))
@@ -629,7 +636,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
 
     def rec(name):
         def record(s):
-            rows[name].append(row(s))
+            rows[name].append(row(s, name))
             if modes:
                 kept[name].append((s.x, s.p, s.v))
         return record
@@ -658,7 +665,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
             y_before = model.apex_y()
             s = T.snap(s, direction * 0.02 * ro3)
             jumps[name].append(model.apex_y() - y_before)
-            rows[name].append(row(s))
+            rows[name].append(row(s, name))
             if stop(s, None):
                 return s
 
@@ -686,9 +693,13 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         notes.append("no turning point in volume up to 3 r_o^3: no isochoric snap; "
                      "deflation retraces inflation")
         rows["defl"] = rows["infl"][::-1]
+        if shapes is not None:
+            shapes["defl"] = shapes["infl"][::-1]
         closure = 0.0
     elif until == "cycle":
         rows["defl"].append(rows["infl"][-1])
+        if shapes is not None:
+            shapes["defl"].append(shapes["infl"][-1])
         s = stroke(s, -1.0, lambda st, t: st.v <= v0, "defl")
         d = rows["defl"]
         if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
@@ -723,7 +734,8 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
             u0 = d["u"][-1] if p.size else u0
     return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
                  closure, time.perf_counter() - t0, T.steps, T.newton, notes,
-                 jumps["infl"][0] if jumps["infl"] else None, asym, tuple(modes), strain[0])
+                 jumps["infl"][0] if jumps["infl"] else None, asym, tuple(modes), strain[0],
+                 shapes)
 
 
 def _extremum(v, p, kind, floor):

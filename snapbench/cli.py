@@ -245,8 +245,12 @@ def _length_mm(text: str, name: str) -> float:
 @click.option("--modes", "modes_text", default="", metavar="N[,N...|A-B]",
               help="Also check the path against these non-axisymmetric Fourier modes (e.g. "
                    "1-4): where a 3D shell would first leave it (n_asym_*, v_asym_*, p_asym_*).")
+@click.option("--shapes", type=click.Path(dir_okay=False),
+              help="Draw the deformed cross-section at p_max, p_min, after each snap and at the "
+                   "end of each stroke, beside the PV curve (PNG or SVG by the suffix).")
 @_JSON
-def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, as_json):
+def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, shapes,
+                    as_json):
     """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
     import json
     import warnings
@@ -260,8 +264,10 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
     warnings.filterwarnings("ignore", module="felupe")
     try:
         geom = Geometry(theta_deg, ts_ratio * ro, ro_mm=ro, ri_mm=0.2 * ro)
+        if shapes and not shapes.lower().endswith((".png", ".svg")):
+            raise BadInput(f"--shapes {shapes}: write a .png or .svg file")
         model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick)
-        curve = simulate(model, modes=modes)
+        curve = simulate(model, modes=modes, keep_states=bool(shapes))
     except GeometryError as e:
         raise BadInput(str(e)) from None
     except SolverError as e:
@@ -277,6 +283,10 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
                   "v_over_ro3": (curve.infl["v"] / ro3).tolist() + (curve.defl["v"] / ro3).tolist(),
                   "y_over_ro": (curve.infl["y"] / ro).tolist() + (curve.defl["y"] / ro).tolist()},
     })
+    if shapes:
+        from snapbench.design.figures import plot_shapes
+
+        plot_shapes(model, curve, shapes)
     if out:
         doc = {"params": {"theta_deg": theta_deg, "ts_over_ro": ts_ratio, "ro_mm": ro,
                           "g_kpa": g_kpa, "mesh": n_thick, "model": "snapbench shell",

@@ -251,6 +251,43 @@ def test_no_silent_jump_to_another_branch(cycle):
     assert np.max(np.abs(a - b)) < 1e-3 * np.max(pi)
 
 
+def test_kept_states_are_the_recorded_ones_and_leave_the_path_alone(cycle, tmp_path):
+    model = ShellModel(Geometry(46, 1.44), n_thick=2)
+    kept = simulate(model, keep_states=True)
+    assert cycle.states is None  # not kept unless asked
+    for stroke in ("infl", "defl"):
+        a, b = getattr(cycle, stroke), getattr(kept, stroke)
+        assert np.array_equal(a["p"], b["p"]) and np.array_equal(a["v"], b["v"])
+        assert len(kept.states[stroke]) == b["v"].size
+    # each kept state is the one its row was read from: its cavity volume and apex
+    for stroke in ("infl", "defl"):
+        d = getattr(kept, stroke)
+        for k in (0, d["v"].size // 2, d["v"].size - 2):
+            u = kept.states[stroke][k]
+            x = u.ravel()[model.dof1]
+            assert model.volume(x) - kept.v0 == pytest.approx(d["v"][k], abs=1e-6)
+            assert model.apex_y() == pytest.approx(d["y"][k], abs=1e-9)
+    from snapbench.design.figures import plot_shapes
+
+    out = tmp_path / "shapes.png"
+    plot_shapes(model, kept, out)
+    assert out.stat().st_size > 20_000
+    with pytest.raises(ValueError, match="keep_states"):
+        plot_shapes(model, cycle, tmp_path / "none.png")
+
+
+def test_simulate_cli_draws_the_shapes(tmp_path):
+    out = tmp_path / "s.svg"
+    r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.144",
+                              "--mesh", "2", "--shapes", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().lstrip().startswith("<?xml") and "p_min" in out.read_text()
+    r = subprocess.run(CLI + ["design", "simulate", "--theta", "46", "--ts-ratio", "0.144",
+                              "--mesh", "2", "--shapes", str(tmp_path / "s.txt")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and ".png or .svg" in r.stderr
+
+
 def test_ogden_with_one_term_alpha_2_is_neo_hooke():
     g = Geometry(46, 1.44)
     nh = thresholds(simulate(ShellModel(g, n_thick=1), until="pmax"))
