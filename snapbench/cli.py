@@ -445,6 +445,7 @@ def design_chart(out, quantities, g_text, study):
 
 
 BUCKLE_WARN = 0.98  # below this share of p_max, invert warns that 3D p_max may be lower
+FOLD_WARN = 0.5  # from this (smoothed) share of folded p_min states, invert warns about p_min
 
 
 @design.command("invert")
@@ -538,6 +539,12 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
             click.echo(f"  caution: the cone buckles out of axisymmetry at {buckle:.2f} of its "
                        "p_max; a real shell's p_max may lie below the chart's "
                        "(docs/shell-model.md, 3D stability)")
+        fold = d["values"].get("fold")
+        if fold is not None and fold >= FOLD_WARN:
+            click.echo("  caution: here the model's state at p_min has a fold passing through "
+                       "itself, where its p_min is least trustworthy (at two of the three "
+                       "published points of this kind the paper's p_min is 0.011-0.015 G "
+                       "higher: docs/shell-model.md, What moves p_min)")
 
 
 @design.command("actuators")

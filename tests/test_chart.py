@@ -235,6 +235,19 @@ def test_invert_cautions_where_the_cone_buckles_first(chart):
     assert thick.returncode == 0 and "caution" not in thick.stdout
 
 
+def test_invert_cautions_where_the_p_min_state_is_folded(chart):
+    # (46 deg, 0.144) lies in the folded steep-thick half; the shallow thick corner does not
+    steep = subprocess.run(CLI + ["design", "invert", "--pmax", "12.5kPa", "--pmin", "0.42kPa",
+                                  "--g", "262kPa"], capture_output=True, text=True)
+    assert steep.returncode == 0 and "fold passing through itself" in steep.stdout
+    d = chart.design(46.9, 0.142, 10.0)
+    assert d.values["fold"] >= 0.5
+    shallow = subprocess.run(CLI + ["design", "invert", "--pmax", "24kPa", "--pmin", "12kPa",
+                                    "--g", "1000kPa"], capture_output=True, text=True)
+    assert shallow.returncode == 0 and "fold" not in shallow.stdout
+    assert chart.design(26.87, 0.1645, 10.0).values["fold"] < 0.5
+
+
 def _shifted_model(chart):
     """A stand-in for the shell model that differs from the chart the way the unsmoothed
     study does: shifted in geometry and scaled, smoothly."""
