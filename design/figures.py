@@ -125,7 +125,8 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
 def plot_shapes(model, curve, path: str | Path) -> None:
     """The deformed cross-section at the states that make the cycle (PNG or SVG by the suffix):
     on inflation at p_max, just after the isochoric snap and at the end; on deflation at p_min,
-    just after the snap back and at the end; beside the PV curve with those states marked.
+    just after the snap back and at the end (without a snap: a quarter, half and three quarters
+    of the way up, and the ends); beside the PV curve with those states marked.
     The cavity surface is red, magenta where the state's surface crosses itself (a fold the
     model lets pass through). Needs ``simulate(..., keep_states=True)``."""
     import matplotlib
@@ -160,6 +161,11 @@ def plot_shapes(model, curve, path: str | Path) -> None:
              ("defl", "after ◀", after("defl", curve.v_snap_defl)),
              ("defl", "end of deflation", curve.defl["v"].size - 1)]
     picks = [p for p in picks if p[2] is not None]
+    if curve.v_snap_infl is None:  # no snap: show the way up instead
+        n = curve.infl["v"].size
+        picks = [("infl", f"{name} of inflation", max(0, round(n * f) - 1))
+                 for name, f in (("a quarter", 0.25), ("half", 0.5), ("three quarters", 0.75))
+                 ] + picks
     fig = plt.figure(figsize=(16, 6.4), constrained_layout=True)
     gs = fig.add_gridspec(2, 4)
     pv = fig.add_subplot(gs[:, 0])
