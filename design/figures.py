@@ -143,22 +143,29 @@ def plot_shapes(model, curve, path: str | Path) -> None:
     ro3 = ro ** 3
     t = thresholds(curve)
 
-    def nearest(stroke, v):
-        return int(np.argmin(np.abs(getattr(curve, stroke)["v"] - v * ro3)))
+    def nearest(stroke, key):
+        """The recorded state nearest the threshold in (V, p): a folded path can pass the
+        same volume more than once."""
+        v, p = t[f"v_p{key}_over_ro3"], t[f"p_{key}_over_g"]
+        if v is None or p is None:
+            return None
+        d = getattr(curve, stroke)
+        return int(np.argmin(np.hypot(d["v"] / ro3 - v, 20.0 * (d["p"] / G - p))))
 
-    def after(stroke, v_snap):
+    def after(stroke, v_snap, last):
+        """The state a snap landed on: the row after the one it started from."""
         if v_snap is None:
             return None
         v = getattr(curve, stroke)["v"]
-        return min(int(np.argmin(np.abs(v - v_snap))) + 1, v.size - 1)
+        at = np.flatnonzero(np.isclose(v, v_snap, rtol=0.0, atol=1e-9 * ro3))
+        k = (at[-1] if last else at[0]) if at.size else int(np.argmin(np.abs(v - v_snap)))
+        return min(int(k) + 1, v.size - 1)
 
-    picks = [("infl", "p_max", None if t["v_pmax_over_ro3"] is None
-              else nearest("infl", t["v_pmax_over_ro3"])),
-             ("infl", "after ▶", after("infl", curve.v_snap_infl)),
+    picks = [("infl", "p_max", nearest("infl", "max")),
+             ("infl", "after ▶", after("infl", curve.v_snap_infl, last=False)),
              ("infl", "end of inflation", curve.infl["v"].size - 1),
-             ("defl", "p_min", None if t["v_pmin_over_ro3"] is None
-              else nearest("defl", t["v_pmin_over_ro3"])),
-             ("defl", "after ◀", after("defl", curve.v_snap_defl)),
+             ("defl", "p_min", nearest("defl", "min")),
+             ("defl", "after ◀", after("defl", curve.v_snap_defl, last=True)),
              ("defl", "end of deflation", curve.defl["v"].size - 1)]
     picks = [p for p in picks if p[2] is not None]
     if curve.v_snap_infl is None:  # no snap: show the way up instead
