@@ -7,8 +7,10 @@ underside of a flat central cap of radius r_i, and the base plane (the supply si
 cone may reach below it, as into the clamp's bore).
 
 Table S1 is not in the paper's text; the fixed dimensions below are ours (``docs/shell-model.md``
-says how they were chosen, once, for the whole grid). The hinges are meshed as sharp mitred
-joints: the fillet radii rho_i and rho_o enter only the thickness limit of eq. 1.
+says how they were chosen, once, for the whole grid). By default the hinges are meshed as sharp
+mitred joints, and the fillet radii rho_i and rho_o enter only the thickness limit of eq. 1;
+``mesh(..., rounded=True)`` rounds the four hinge corners with them as Fig. S1 does (not
+calibrated: docs/shell-model.md, What moves p_min).
 """
 
 from __future__ import annotations
@@ -125,11 +127,11 @@ class Mesh:
 
 
 def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
-         wall_growth: float = WALL_GROWTH) -> Mesh:
+         wall_growth: float = WALL_GROWTH, rounded: bool = False) -> Mesh:
     """Quadrilateral mesh with ``n_thick`` elements across the shell and elements about
     ``aspect`` times as long as they are thick along it; across the wall, cells start about
     as wide as the shell's are thick at the hinge and widen by at most ``wall_growth`` from there
-    (1: uniform)."""
+    (1: uniform). ``rounded``: the hinge corners rounded (:func:`_round_hinges`)."""
     if n_thick < 1:
         raise GeometryError("n_thick must be at least 1")
     th = math.radians(g.theta_deg)
@@ -162,5 +164,68 @@ def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_AS
         _block((ro, 0), (ro + tw, 0), (ro + tw, zw), (ro, zw), n_tw, n_wall, su),
     ]
     pts, cells = _merge(blocks, 1e-9 * ro)
-    return Mesh(pts, cells, dict(zcb=zcb, zct=zct, rl=rl, ru=ru, zw=zw, tn=tn, ro=ro, hw=hw,
-                                 n_cone=n_cone, n_cap=n_cap, n_tw=n_tw, n_wall=n_wall))
+    landmarks = dict(zcb=zcb, zct=zct, rl=rl, ru=ru, zw=zw, tn=tn, ro=ro, hw=hw,
+                     n_cone=n_cone, n_cap=n_cap, n_tw=n_tw, n_wall=n_wall)
+    if rounded:
+        pts = _round_hinges(g, pts, cells, landmarks)
+    return Mesh(pts, cells, landmarks)
+
+
+def _boundary_nodes(cells: np.ndarray) -> np.ndarray:
+    """Nodes on an edge that belongs to one cell only."""
+    e = np.sort(np.stack([cells, np.roll(cells, -1, axis=1)], axis=-1).reshape(-1, 2), axis=1)
+    uniq, count = np.unique(e, axis=0, return_counts=True)
+    return np.unique(uniq[count == 1])
+
+
+def _round_hinges(g: Geometry, pts: np.ndarray, cells: np.ndarray, L: dict) -> np.ndarray:
+    """The four hinge corners of Fig. S1 rounded: the convex ones (the cavity side of the inner
+    hinge, the top of the outer one) with rho_o, the concave ones (the top of the inner hinge,
+    the cavity side of the outer one) with rho_i. Boundary nodes within the tangent length of
+    a corner move onto its arc; the interior follows as the harmonic extension of those moves
+    (one sparse solve), so the cells stay as regular as the mesh allows. On the cavity side of
+    the outer hinge the wall's face is only h_w long, so that fillet's radius is capped to
+    keep its tangent point at 0.8 h_w above the clamp."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    th = math.radians(g.theta_deg)
+    c, s = math.cos(th), math.sin(th)
+    rho_i, rho_o = g.rho_i_over_ro * g.ro_mm, g.rho_o_over_ro * g.ro_mm
+    wedge = math.acos(s)  # the cavity's angle between the wall's face and the cone's underside
+    corners = [  # (corner, ray 1, ray 2, radius): the rays run along the two boundary lines
+        ((L["rl"], L["zcb"]), (-1.0, 0.0), (c, s), rho_o),
+        ((L["ru"], L["zct"]), (-1.0, 0.0), (c, s), rho_i),
+        ((L["ro"], L["zw"]), (0.0, -1.0), (-c, -s),
+         min(rho_i, 0.8 * L["zw"] * math.tan(wedge / 2))),
+        ((L["ro"], L["hw"]), (-c, -s), (1.0, 0.0), rho_o),
+    ]
+    bnodes = _boundary_nodes(cells)
+    move = np.zeros_like(pts)
+    for corner, e1, e2, rho in corners:
+        corner, e1, e2 = (np.asarray(v, float) for v in (corner, e1, e2))
+        beta = math.acos(float(np.clip(e1 @ e2, -1.0, 1.0)))
+        d = rho / math.tan(beta / 2)  # tangent length
+        centre = corner + rho / math.sin(beta / 2) * (e1 + e2) / np.linalg.norm(e1 + e2)
+        mid = math.atan2(*(corner - centre)[::-1])  # the arc's midpoint faces the corner
+        for e in (e1, e2):
+            a0 = math.atan2(*(corner + d * e - centre)[::-1])
+            sweep = (mid - a0 + math.pi) % (2 * math.pi) - math.pi
+            q = pts[bnodes] - corner
+            along = q @ e
+            on = (np.abs(q[:, 0] * e[1] - q[:, 1] * e[0]) < 1e-9 * g.ro_mm) & \
+                 (along >= -1e-12) & (along <= d + 1e-12)
+            for k, a in zip(bnodes[on], along[on]):
+                ang = a0 + (1.0 - a / d) * sweep
+                move[k] = centre + rho * np.array([math.cos(ang), math.sin(ang)]) - pts[k]
+    # harmonic extension of the boundary moves into the interior (graph Laplacian)
+    n = len(pts)
+    i = np.r_[cells[:, 0], cells[:, 1], cells[:, 2], cells[:, 3]]
+    j = np.r_[cells[:, 1], cells[:, 2], cells[:, 3], cells[:, 0]]
+    A = sp.coo_matrix((np.ones(2 * i.size), (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
+    A.data[:] = 1.0
+    lap = sp.diags(np.asarray(A.sum(axis=1)).ravel()) - A
+    free = np.setdiff1d(np.arange(n), bnodes)
+    rhs = -lap[free][:, bnodes] @ move[bnodes]
+    move[free] = spla.spsolve(lap[free][:, free].tocsc(), rhs).reshape(-1, 2)
+    return pts + move

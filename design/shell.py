@@ -98,14 +98,14 @@ class ShellModel:
     def __init__(self, g: Geometry, material: Material = Material(), *,
                  n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
                  wall_growth: float = WALL_GROWTH, backend: str = "auto",
-                 linear_solver: str = "qdldl"):
+                 linear_solver: str = "qdldl", rounded: bool = False):
         """``linear_solver``: "qdldl" (LDL^T of the condensed stiffness, compiled backend) or
         "superlu" (LU; the baseline benchmarks compare against). ``n_thick``, ``aspect``,
-        ``wall_growth``: the mesh (:func:`geometry.mesh`)."""
+        ``wall_growth``, ``rounded`` (the hinge fillets): the mesh (:func:`geometry.mesh`)."""
         import felupe as fem
 
         self.g, self.material = g, material
-        m = mesh(g, n_thick=n_thick, aspect=aspect, wall_growth=wall_growth)
+        m = mesh(g, n_thick=n_thick, aspect=aspect, wall_growth=wall_growth, rounded=rounded)
         self.landmarks = m.landmarks
         # felupe's axisymmetric fields take x_1 as the axis and x_2 as the radius: swap (r, z)
         # and reverse the node order to keep the cells counter-clockwise
@@ -151,24 +151,37 @@ class ShellModel:
         self._c = Compiled(self)
 
     def _inner_boundary(self, rz):
-        """Cavity boundary nodes in order: wall (upwards), cone (inwards), cap (to the axis)."""
-        L = self.landmarks
+        """Cavity boundary nodes in order: wall (upwards), cone (inwards), cap (to the axis),
+        walked along the mesh's boundary edges from the wall's clamped inner corner to the
+        axis, with each quadratic edge's midpoint between its ends."""
+        cells = self.fmesh.cells  # Q9 in felupe's order: corners 0-3, then edge k's midpoint
         tol = 1e-7 * self.g.ro_mm
-        r, z = rz[:, 0], rz[:, 1]
-        wall = np.flatnonzero((np.abs(r - L["ro"]) < tol) & (z <= L["zw"] + tol))
-        zline = L["zw"] - (L["ro"] - r) * L["tn"]
-        # (bounded at r_o too: the line's extension crosses nodes of the wall's top)
-        cone = np.flatnonzero((np.abs(z - zline) < tol) & (r >= L["rl"] - tol)
-                              & (r <= L["ro"] + tol))
-        cap = np.flatnonzero((np.abs(z - L["zcb"]) < tol) & (r <= L["rl"] + tol))
-        wall = wall[np.argsort(z[wall])]
-        cone = cone[np.argsort(-r[cone])]
-        cap = cap[np.argsort(-r[cap])]
-        path = np.concatenate([wall, cone[1:], cap[1:]])
-        step = np.hypot(*np.diff(rz[path], axis=0).T)
-        if path.size % 2 == 0 or step.max() > 20 * np.median(step) or step.min() <= 0:
+        ends = np.stack([cells[:, :4], np.roll(cells[:, :4], -1, axis=1)], axis=-1)
+        ends = np.sort(ends.reshape(-1, 2), axis=1)
+        keys, first, count = np.unique(ends, axis=0, return_index=True, return_counts=True)
+        mids = cells[:, 4:8].reshape(-1)[first]
+        edges = {tuple(k): int(m) for k, m, n in zip(keys, mids, count) if n == 1}
+        nbr: dict = {}
+        for a, b in edges:
+            nbr.setdefault(a, []).append(b)
+            nbr.setdefault(b, []).append(a)
+        start = [k for k in nbr if abs(rz[k, 1]) < tol and abs(rz[k, 0] - self.g.ro_mm) < tol]
+        path = []
+        if len(start) == 1:
+            cur = start[0]
+            prev = next((k for k in nbr[cur] if abs(rz[k, 1]) < tol), None)  # the clamp
+            path = [cur]
+            while rz[cur, 0] > tol and len(path) < 2 * len(edges):
+                nxt = [k for k in nbr[cur] if k != prev]
+                if len(nxt) != 1:
+                    break
+                prev, cur = cur, nxt[0]
+                path += [edges[(min(prev, cur), max(prev, cur))], cur]
+        path = np.array(path, dtype=np.int64)
+        if path.size < 3 or rz[path[-1], 0] > tol:
             raise SolverError(f"the cavity boundary of the mesh is not one chain of quadratic "
-                              f"edges ({path.size} nodes): a meshing bug")
+                              f"edges from the wall's base to the axis ({path.size} nodes): "
+                              "a meshing bug")
         return path
 
     # --- state ---------------------------------------------------------------------------

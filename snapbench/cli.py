@@ -245,12 +245,15 @@ def _length_mm(text: str, name: str) -> float:
 @click.option("--modes", "modes_text", default="", metavar="N[,N...|A-B]",
               help="Also check the path against these non-axisymmetric Fourier modes (e.g. "
                    "1-4): where a 3D shell would first leave it (n_asym_*, v_asym_*, p_asym_*).")
+@click.option("--rounded", is_flag=True,
+              help="Round the hinge corners as Fig. S1 does (rho_i, rho_o of eq. 1; not the "
+                   "calibrated default: docs/shell-model.md, What moves p_min).")
 @click.option("--shapes", type=click.Path(dir_okay=False),
               help="Draw the deformed cross-section at p_max, p_min, after each snap and at the "
                    "end of each stroke, beside the PV curve (PNG or SVG by the suffix).")
 @_JSON
-def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, shapes,
-                    as_json):
+def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_text, rounded,
+                    shapes, as_json):
     """One PV cycle of the axisymmetric shell model (S4): thresholds and the curve."""
     import json
     import warnings
@@ -266,7 +269,7 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
         geom = Geometry(theta_deg, ts_ratio * ro, ro_mm=ro, ri_mm=0.2 * ro)
         if shapes and not shapes.lower().endswith((".png", ".svg")):
             raise BadInput(f"--shapes {shapes}: write a .png or .svg file")
-        model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick)
+        model = ShellModel(geom, Material(g_kpa=g_kpa), n_thick=n_thick, rounded=rounded)
         curve = simulate(model, modes=modes, keep_states=bool(shapes))
     except GeometryError as e:
         raise BadInput(str(e)) from None
@@ -289,7 +292,8 @@ def design_simulate(theta_deg, ts_ratio, ro_text, n_thick, g_text, out, modes_te
         plot_shapes(model, curve, shapes)
     if out:
         doc = {"params": {"theta_deg": theta_deg, "ts_over_ro": ts_ratio, "ro_mm": ro,
-                          "g_kpa": g_kpa, "mesh": n_thick, "model": "snapbench shell",
+                          "g_kpa": g_kpa, "mesh": n_thick, "rounded": rounded,
+                          "model": "snapbench shell",
                           "units": {"p": "kPa", "v": "uL", "d": "mm", "ALLIE": "mJ"}},
                "p": {"infl": curve.infl["p"].tolist(), "defl": curve.defl["p"].tolist()},
                "v": {"infl": curve.infl["v"].tolist(), "defl": curve.defl["v"].tolist()},

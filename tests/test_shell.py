@@ -57,6 +57,49 @@ def test_wall_cells_widen_away_from_the_hinge(length, first):
     # the first cell is no wider than asked (it is narrower only when the ratio hits 1)
     assert w[0] <= first * (1 + 1e-9) or np.isclose(ratio[0], 1.0)
 
+@pytest.mark.parametrize("theta, ts_mm", [(20, 0.5), (46, 1.44), (55, 2.0), (60, 4.0)])
+def test_rounded_hinges_put_the_corners_on_their_arcs_and_keep_cells_valid(theta, ts_mm):
+    import math
+
+    from snapbench.design.geometry import _boundary_nodes
+
+    g = Geometry(theta, ts_mm)
+    sharp, round_ = mesh(g, n_thick=4), mesh(g, n_thick=4, rounded=True)
+    assert np.array_equal(sharp.cells, round_.cells)
+    # every cell keeps a positive area (counter-clockwise corners)
+    p = round_.points[round_.cells]
+    area = 0.5 * np.sum(p[:, :, 0] * np.roll(p[:, :, 1], -1, 1)
+                        - np.roll(p[:, :, 0], -1, 1) * p[:, :, 1], axis=1)
+    assert area.min() > 0.05 * np.median(area)
+    # the corner on the cavity side of the inner hinge has moved onto its rho_o arc: it is
+    # rho_o (1/cos(theta/2) - 1) inside the sharp corner, along the bisector
+    L = sharp.landmarks
+    k = int(np.argmin(np.hypot(*(sharp.points - (L["rl"], L["zcb"])).T)))
+    moved = np.hypot(*(round_.points[k] - sharp.points[k]))
+    rho_o = g.rho_o_over_ro * g.ro_mm
+    assert moved == pytest.approx(rho_o * (1 / math.cos(math.radians(theta) / 2) - 1), rel=1e-6)
+    # boundary nodes away from the hinges stay where they were
+    b = _boundary_nodes(sharp.cells)
+    far = np.min([np.hypot(*(sharp.points[b] - c).T) for c in
+                  ((L["rl"], L["zcb"]), (L["ru"], L["zct"]), (L["ro"], L["zw"]),
+                   (L["ro"], L["hw"]))], axis=0) > 3.0 * g.ro_mm / 10 * 1.5
+    assert np.allclose(round_.points[b][far], sharp.points[b][far])
+
+
+def test_rounded_hinges_cycle_and_the_cavity_path_is_walked_from_the_mesh():
+    g = Geometry(46, 1.44)
+    sharp = ShellModel(g, n_thick=2)
+    rounded = ShellModel(g, n_thick=2, rounded=True)
+    for m in (sharp, rounded):  # wall's base to the axis, one chain
+        rz = m.rz[m.path_nodes]
+        assert rz[0, 0] == pytest.approx(g.ro_mm) and rz[0, 1] == pytest.approx(0.0)
+        assert rz[-1, 0] == pytest.approx(0.0, abs=1e-12)
+        assert np.all(np.hypot(*np.diff(rz, axis=0).T) > 0)
+    c = simulate(rounded)
+    r = thresholds(c)
+    assert r["p_max_over_g"] and r["p_min_over_g"] is not None and c.closure_error < 1e-4
+
+
 def test_pressure_load_is_the_volume_derivative_and_the_tangent_is_exact():
     model = ShellModel(Geometry(46, 1.44), n_thick=1)
     rng = np.random.default_rng(0)
