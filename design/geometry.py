@@ -214,7 +214,8 @@ def _round_hinges(g: Geometry, pts: np.ndarray, cells: np.ndarray, L: dict) -> n
             q = pts[bnodes] - corner
             along = q @ e
             on = (np.abs(q[:, 0] * e[1] - q[:, 1] * e[0]) < 1e-9 * g.ro_mm) & \
-                 (along >= -1e-12) & (along <= d + 1e-12)
+                 (along >= -1e-12) & (along <= d + 1e-12) & \
+                 (pts[bnodes, 0] > 1e-9 * g.ro_mm)  # the axis stays the axis
             for k, a in zip(bnodes[on], along[on]):
                 ang = a0 + (1.0 - a / d) * sweep
                 move[k] = centre + rho * np.array([math.cos(ang), math.sin(ang)]) - pts[k]
