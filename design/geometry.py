@@ -171,11 +171,19 @@ def mesh(g: Geometry, *, n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_AS
     return Mesh(pts, cells, landmarks)
 
 
+def boundary_edges(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The edges of quad cells (``corners``: (ncell, 4), counter-clockwise) that belong to
+    one cell only: (their end nodes, sorted per edge, (m, 2); the index of each in the
+    cells' edges flattened, cell by cell and side k from corner k to k + 1)."""
+    e = np.stack([corners, np.roll(corners, -1, axis=1)], axis=-1).reshape(-1, 2)
+    keys, first, count = np.unique(np.sort(e, axis=1), axis=0, return_index=True,
+                                   return_counts=True)
+    return keys[count == 1], first[count == 1]
+
+
 def _boundary_nodes(cells: np.ndarray) -> np.ndarray:
     """Nodes on an edge that belongs to one cell only."""
-    e = np.sort(np.stack([cells, np.roll(cells, -1, axis=1)], axis=-1).reshape(-1, 2), axis=1)
-    uniq, count = np.unique(e, axis=0, return_counts=True)
-    return np.unique(uniq[count == 1])
+    return np.unique(boundary_edges(cells)[0])
 
 
 def _round_hinges(g: Geometry, pts: np.ndarray, cells: np.ndarray, L: dict) -> np.ndarray:

@@ -25,7 +25,8 @@ import scipy.sparse.linalg as spla
 
 from ._axisym import Compiled, Condensed, parity
 from ._fourier import first_loss
-from .geometry import DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError, mesh
+from .geometry import (DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError,
+                       boundary_edges, mesh)
 
 MODEL_VERSION = "shell-5"  # bump when a change alters results (the study cache keys on it)
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
@@ -156,11 +157,9 @@ class ShellModel:
         axis, with each quadratic edge's midpoint between its ends."""
         cells = self.fmesh.cells  # Q9 in felupe's order: corners 0-3, then edge k's midpoint
         tol = 1e-7 * self.g.ro_mm
-        ends = np.stack([cells[:, :4], np.roll(cells[:, :4], -1, axis=1)], axis=-1)
-        ends = np.sort(ends.reshape(-1, 2), axis=1)
-        keys, first, count = np.unique(ends, axis=0, return_index=True, return_counts=True)
+        keys, first = boundary_edges(cells[:, :4])
         mids = cells[:, 4:8].reshape(-1)[first]
-        edges = {tuple(k): int(m) for k, m, n in zip(keys, mids, count) if n == 1}
+        edges = {(int(a), int(b)): int(m) for (a, b), m in zip(keys, mids)}
         nbr: dict = {}
         for a, b in edges:
             nbr.setdefault(a, []).append(b)
