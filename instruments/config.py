@@ -278,8 +278,9 @@ def _typecheck(key: str, value, annotation: str) -> None:
 
 
 def builtin_sim() -> RigConfig:
-    """The paper's rig, simulated; its valve's feedback is wired to A0."""
-    cfg = RigConfig(valve=ValveConfig(feedback_pin=0))
+    """The paper's rig, simulated; its valve's reference comes from the AO module (cDAQ1Mod2,
+    hardware-timed for the fatigue loading) and its feedback is wired to A0."""
+    cfg = RigConfig(valve=ValveConfig(output="daq", feedback_pin=0))
     _check(cfg)
     return cfg
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import firmata_codec as fc
 from .base import FirmataLink, InstrumentError
 from .clock import Clock, RealClock
@@ -125,6 +127,49 @@ class Rig:
                     low_run = 0
             self.pump.wait()
         return out
+
+    def cyclic_load(self, period_kpa, rate_hz: float, periods: int, on_block, *,
+                    log_rate_hz: float = 250.0, block_periods: int = 10) -> None:
+        """Play ``periods`` periods of a loading waveform (kPa per sample at ``rate_hz``) on
+        the valve, timed by the DAQ output, while the transducer streams at ``log_rate_hz``.
+
+        ``on_block(first, n, t0, t, p)`` gets every ``block_periods`` periods: the index of the
+        block's first period (counting from 0 in this call), how many, the clock time period
+        0 began (s) and the mains-period means of the block's samples (times s, kPa; mains
+        rejected, as for a pump step). It may raise to stop the loading; the rig is then left
+        safe (valve vented). The stream goes back to its configured rate afterwards.
+        """
+        tc = self.config.transducer
+        group = log_rate_hz / tc.mains_hz
+        if abs(group - round(group)) > 1e-9 or round(group) < 1:
+            raise ValueError(f"log rate {log_rate_hz:g} Hz must be a whole multiple of the "
+                             f"mains frequency {tc.mains_hz:g} Hz (mains rejection)")
+        group = int(round(group))
+        period_s = len(period_kpa) / rate_hz
+        with self.guarded():
+            self.transducer.set_rate(log_rate_hz, buffer_s=max(10.0, 2 * block_periods * period_s))
+            try:
+                t0 = self.clock.now()
+                t_end = self.valve.play(period_kpa, rate_hz, periods)
+                rest_t = np.empty(0)
+                rest_p = np.empty(0)
+                done = 0
+                while done < periods:
+                    k = min(block_periods, periods - done)
+                    if not self.link.alive():
+                        raise InstrumentError("arduino", "the serial link was lost during the "
+                                              "loading", "the USB cable and the board's power")
+                    t, p = self.transducer.read_span(t0 + (done + k) * period_s - 0.5 * self.transducer.dt)
+                    t = np.concatenate([rest_t, t])
+                    p = np.concatenate([rest_p, p])
+                    m = (t.size // group) * group
+                    rest_t, rest_p = t[m:], p[m:]
+                    on_block(done, k, t0, t[:m].reshape(-1, group).mean(axis=1),
+                             p[:m].reshape(-1, group).mean(axis=1))
+                    done += k
+                self.valve.wait_played(timeout_s=max(10.0, t_end - self.clock.now() + 10.0))
+            finally:
+                self.transducer.set_rate(tc.sample_rate_hz)
 
     def verify_vented(self, settle_s: float = 0.5) -> float | None:
         """The valve must read vented (below ``valve.vent_limit_kpa``); if it does not, it is

@@ -66,6 +66,7 @@ class PressureTransducer:
         self.daqmx = daqmx
         self.offset_v = cfg.offset_v
         self.dt = 1.0 / cfg.sample_rate_hz
+        self.rate_hz = cfg.sample_rate_hz
         self._t: deque[np.ndarray] = deque()
         self._v: deque[np.ndarray] = deque()
         self._history_s = history_s
@@ -121,6 +122,11 @@ class PressureTransducer:
         t = self.t0 + (self._k + np.arange(got)) * self.dt
         v = self._buf[:got].copy()
         self._k += got
+        self._check_range(t, v)
+        self._append(t, v)
+        return t, v
+
+    def _check_range(self, t: np.ndarray, v: np.ndarray) -> None:
         limit = self.cfg.range_v * 0.999
         if np.any(np.abs(v) >= limit):
             k = int(np.argmax(np.abs(v) >= limit))
@@ -130,7 +136,6 @@ class PressureTransducer:
                 f"(±{self.cfg.range_v:g} V input range)",
                 "for overpressure or a wiring fault; the transducer's range must exceed the test "
                 "pressure")
-        self._append(t, v)
 
     def _append(self, t: np.ndarray, v: np.ndarray) -> None:
         if t.size == 0:
@@ -151,6 +156,45 @@ class PressureTransducer:
             self.task.start()
             self.t0 = self.clock.now()
             self._k = 0
+
+    def set_rate(self, hz: float, buffer_s: float = 10.0) -> None:
+        """Restart the stream at ``hz`` samples/s: a loading log needs far fewer samples
+        than a PV step's average, and nobody should pay for the ones it does not need."""
+        c = self.daqmx.constants
+        try:
+            self.task.stop()
+            self.task.timing.cfg_samp_clk_timing(
+                hz, sample_mode=c.AcquisitionType.CONTINUOUS,
+                samps_per_chan=max(2, int(hz * buffer_s)))
+            self.task.start()
+        except self.daqmx.errors.DaqError as e:
+            raise InstrumentError(self.NAME, f"cannot set the sample rate to {hz:g} Hz "
+                                  f"(DAQmx {e.error_code})", "transducer.sample_rate_hz") from None
+        self.dt = 1.0 / hz
+        self.rate_hz = hz
+        self.buffer_s = buffer_s
+        self.t0 = self.clock.now()
+        self._k = 0
+        self._t.clear()
+        self._v.clear()
+        self._buf = np.empty(max(int(hz), 16))
+
+    def read_span(self, t_end: float, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+        """Every sample from the first unread one up to ``t_end`` as (times s, kPa), read in
+        DAQ calls of up to ``chunk`` samples (blocks in the rig clock)."""
+        n = int(np.floor((t_end - self.t0) / self.dt + 1e-9)) + 1 - self._k
+        ts, ps = [], []
+        if n > 0 and self._buf.size < min(n, chunk):
+            self._buf = np.empty(min(n, chunk))
+        while n > 0:
+            k = min(n, self._buf.size)
+            t, v = self._read(k)
+            ts.append(t)
+            ps.append(self.kpa(v))
+            n -= k
+        if not ts:
+            return np.empty(0), np.empty(0)
+        return np.concatenate(ts), np.concatenate(ps)
 
     READ_AHEAD_S = 0.1  # read at least this much per DAQ call: 100 ms latency, 10 calls/s
 

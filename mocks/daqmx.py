@@ -50,8 +50,13 @@ class _Timing:
 
     def cfg_samp_clk_timing(self, rate, source="", active_edge=constants.Edge.RISING,
                             sample_mode=constants.AcquisitionType.FINITE, samps_per_chan=1000):
+        if not rate > 0 or int(samps_per_chan) < 2:
+            raise errors.DaqError("Invalid sample clock rate or number of samples.", -200077,
+                                  self._task.name)
         self._task._rate = float(rate)
         self._task._buffer = int(samps_per_chan)
+        self._task._finite = sample_mode == constants.AcquisitionType.FINITE
+        self._task._timed = True
 
 
 class Task:
@@ -72,6 +77,10 @@ class Task:
         self._t0 = None
         self._k = 0
         self._closed = False
+        self._timed = False
+        self._finite = True
+        self._wave: np.ndarray | None = None  # a timed output's buffer (V)
+        self._t_end: float | None = None
 
     def _check_channel(self, channel: str) -> None:
         if channel not in self._rig.daq_channels:
@@ -80,29 +89,64 @@ class Task:
                 -200170, self.name)
 
     def start(self) -> None:
+        if self._ao is not None:
+            if self._wave is None:
+                raise errors.DaqError("No data in the output buffer to generate.", -200462,
+                                      self.name)
+            # a finite generation regenerates its buffer until samps_per_chan are out
+            n = self._buffer if self._finite else 1 << 40
+            self._t0 = self._rig.clock.now()
+            self._t_end = self._rig.on_ao_wave(self._ao, self._t0, 1.0 / self._rate, self._wave,
+                                               n)
+            return
         if self._channel is None:
             raise errors.DaqError("No channels in the task.", -200478, self.name)
         self._t0 = self._rig.clock.now()
         self._k = 0
 
     def write(self, data, auto_start=True, timeout=10.0):
-        """Software-timed analog output of one value (V)."""
+        """Analog output: one value at once (on-demand), or the buffer of a timed task."""
         if self._ao is None:
             raise errors.DaqError("No output channels in the task.", -200478, self.name)
         lo, hi = self._range
-        v = float(data)
-        if not lo <= v <= hi:
-            raise errors.DaqError(f"Requested value {v} is outside [{lo}, {hi}] V.", -200077,
+        arr = np.atleast_1d(np.asarray(data, float))
+        if arr.size == 0 or not np.all((arr >= lo) & (arr <= hi)):
+            raise errors.DaqError(f"Requested value is outside [{lo}, {hi}] V.", -200077,
                                   self.name)
-        self._rig.on_ao(self._ao, v)
+        if self._timed:
+            if self._t0 is not None:
+                raise errors.DaqError("The buffer cannot be written while the task runs.",
+                                      -200547, self.name)
+            self._wave = arr.copy()
+            if auto_start is True:
+                self.start()
+            return arr.size
+        self._rig.on_ao(self._ao, float(arr[-1]))
         return 1
 
+    def is_task_done(self) -> bool:
+        return self._t_end is None or self._rig.clock.now() >= self._t_end
+
+    def wait_until_done(self, timeout=10.0) -> None:
+        """Block (in the rig's clock) until a finite generation has put out every sample."""
+        if self._t_end is None:
+            return
+        clock = self._rig.clock
+        if self._t_end - clock.now() > timeout:
+            clock.sleep(timeout)
+            raise errors.DaqError("Wait Until Done did not indicate all samples were "
+                                  "generated in the time given.", -200560, self.name)
+        clock.wait_until(self._t_end)
+
     def stop(self) -> None:
+        if self._ao is not None and self._t0 is not None and not self.is_task_done():
+            self._rig.on_ao_stop(self._ao, self._rig.clock.now())  # the output holds its value
         self._t0 = None
+        self._t_end = None
 
     def close(self) -> None:
+        self.stop()
         self._closed = True
-        self._t0 = None
 
     def __enter__(self):
         return self

@@ -256,6 +256,10 @@ class ActuatorModel:
     * Rate dependence: ``viscous_kpa_s_per_ul * dV/dt`` added (inflation reads higher).
     * Apex load ``load_n``: eq. 8, ``p += F_y * dy/dV`` (1 N*mm/µL = 1000 kPa).
     * Fatigue drift: pressures scaled by ``1 + drift_per_cycle * cycles``.
+    * Viscoelastic shift (S3.4): cyclic loading under pressure lowers the pressures by
+      ``visco_kpa`` at p_max (in proportion elsewhere); each loading cycle takes it a fraction
+      ``1/visco_cycles`` of the way to ``visco_kpa_max``, and at rest it recovers with time
+      constant ``visco_recovery_s``. The paper: 0.5 kPa after 1000 cycles, gone after an hour.
     * Burst above ``burst_kpa``: the actuator leaks everything and reads 0 kPa from then on.
     """
 
@@ -268,15 +272,38 @@ class ActuatorModel:
     drift_per_cycle: float = 0.0
     burst_kpa: float | None = None
     key_threshold_mm: float | None = None
+    visco_kpa_max: float = 0.0
+    visco_cycles: float = 300.0
+    visco_recovery_s: float = 600.0
 
     branch: int = 0
     cycles: int = 0
     burst: bool = False
+    visco_kpa: float = 0.0
+    visco_t: float | None = None  # since when the shift recovers (None: under loading)
 
     def scale(self) -> float:
-        return (1.0 + self.mullins * np.exp(-self.cycles / self.mullins_cycles)) * (
-            1.0 + self.drift_per_cycle * self.cycles
-        )
+        return ((1.0 + self.mullins * np.exp(-self.cycles / self.mullins_cycles))
+                * (1.0 + self.drift_per_cycle * self.cycles)
+                * (1.0 - self.visco_kpa / self.curve.p_max))
+
+    def loaded(self, n: int) -> None:
+        """``n`` more loading cycles under pressure: the viscoelastic shift grows."""
+        if n > 0 and self.visco_kpa_max:
+            self.visco_kpa = self.visco_kpa_max - (self.visco_kpa_max - self.visco_kpa) * float(
+                np.exp(-n / self.visco_cycles))
+        self.visco_t = None
+
+    def rest_from(self, t: float) -> None:
+        """At rest from time ``t`` (s): the viscoelastic shift recovers from then on."""
+        if self.visco_t is None:
+            self.visco_t = float(t)
+
+    def relax_to(self, t: float) -> None:
+        """Let the viscoelastic shift recover up to time ``t`` (s)."""
+        if self.visco_t is not None and t > self.visco_t:
+            self.visco_kpa *= float(np.exp(-(t - self.visco_t) / self.visco_recovery_s))
+            self.visco_t = float(t)
 
     def respond_volume(self, v: np.ndarray, dvdt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pressure and apex height along a volume history; updates branch and cycle count."""
@@ -373,3 +400,137 @@ def air_compliance_volume(p_kpa: np.ndarray, air_ul: float) -> np.ndarray:
     if air_ul <= 0:
         return np.zeros_like(p_kpa)
     return air_ul * (1.0 - P_ATM_KPA / (P_ATM_KPA + np.maximum(p_kpa, -0.9 * P_ATM_KPA)))
+
+
+class LineHistory:
+    """The supply line's pressure as a function of time, kept long enough to be asked later.
+
+    Consumers ask at their own pace and out of step with each other: the DAQ asks for a block
+    of past sample times after the clock has moved over it, the key contacts at every clock
+    advance. So the line is not advanced in place: it keeps the history of what the valve was
+    told as segments, and :meth:`pressure_at` evaluates any time that is still kept.
+
+    A segment is a constant setpoint from a software write (the closed form of
+    :class:`SupplyLine`: lag and slew limit), or a hardware-timed waveform from an analog
+    output task (the lag through the same first-order filter at the output's sample clock,
+    one ``lfilter`` per waveform; the slew limit is checked and, where a waveform's steps
+    exceed it, followed sample by sample).
+    """
+
+    KEEP_S = 900.0  # history older than this is dropped (the longest DAQ block is far shorter)
+
+    def __init__(self, tau_s: float = 0.05, slew_kpa_s: float = 400.0,
+                 max_kpa: float = 200.0, t0: float = 0.0) -> None:
+        self.model = SupplyLine(tau_s=tau_s, slew_kpa_s=slew_kpa_s, max_kpa=max_kpa)
+        # (t_start, p_start, setpoint or None, wave or None); wave = (dt, knots_p, knots_u)
+        self._segs: list[tuple] = [(float(t0), 0.0, 0.0, None)]
+        self.setpoint = 0.0
+        self.stuck_since: float | None = None
+
+    def _clip(self, u):
+        return np.clip(u, 0.0, self.model.max_kpa)
+
+    def set(self, t: float, setpoint: float) -> None:
+        """The valve is told ``setpoint`` (kPa) at time ``t`` (ignored once stuck)."""
+        if self.stuck_since is not None:
+            return
+        self.setpoint = float(setpoint)
+        p = float(self.pressure_at(np.array([t]))[0])
+        self._cut(t)
+        self._segs.append((float(t), p, float(self._clip(setpoint)), None))
+        self._prune(t)
+
+    def stick(self, t: float, hold_kpa: float | None) -> None:
+        """From ``t`` the valve ignores commands: holds ``hold_kpa`` or, if None, the line
+        stays where it is."""
+        if self.stuck_since is not None:
+            return
+        p = float(self.pressure_at(np.array([t]))[0])
+        self._cut(t)
+        if hold_kpa is None:
+            self._segs.append((float(t), p, None, None))
+        else:
+            self._segs.append((float(t), p, float(self._clip(hold_kpa)), None))
+            self.setpoint = float(hold_kpa)
+        self.stuck_since = float(t)
+
+    def wave(self, t: float, dt: float, u_period: np.ndarray, samples: int) -> float:
+        """A hardware-timed output from ``t``: ``u_period`` (kPa) regenerated at one value per
+        ``dt`` s for ``samples`` values, then held at the last. Returns when it ends (s)."""
+        if self.stuck_since is not None:
+            return t
+        u = self._clip(np.resize(np.asarray(u_period, float), samples))
+        p0 = float(self.pressure_at(np.array([t]))[0])
+        self._cut(t)
+        knots = self._filter(p0, u, dt)
+        self._segs.append((float(t), p0, None, (float(dt), knots, u)))
+        t_end = float(t) + samples * dt
+        self._segs.append((t_end, float(knots[-1]), float(u[-1]), None))
+        self.setpoint = float(u[-1])
+        return t_end
+
+    def _filter(self, p0: float, u: np.ndarray, dt: float) -> np.ndarray:
+        """Pressure at every sample-clock tick (len(u) + 1 values) of a zero-order-hold
+        input through the lag, slew-limited."""
+        from scipy.signal import lfilter
+
+        a = np.exp(-dt / self.model.tau_s)
+        knots = np.empty(u.size + 1)
+        knots[0] = p0
+        knots[1:], _ = lfilter([1.0 - a], [1.0, -a], u, zi=[a * p0])
+        lim = self.model.slew_kpa_s * dt
+        if np.any(np.abs(np.diff(knots)) > lim * (1 + 1e-9)):
+            for k in range(u.size):  # a step beyond the slew limit: the exact path, slowly
+                free = u[k] + (knots[k] - u[k]) * a
+                knots[k + 1] = knots[k] + np.clip(free - knots[k], -lim, lim)
+        return knots
+
+    def cancel(self, t: float) -> None:
+        """A running waveform stops at ``t``: the output holds the value it had."""
+        for i in range(len(self._segs) - 1, -1, -1):
+            t0, p0, u, wave = self._segs[i]
+            if t0 <= t:
+                if wave is not None:
+                    dt, knots, uu = wave
+                    k = min(int((t - t0) / dt), uu.size - 1)
+                    p = float(self.pressure_at(np.array([t]))[0])
+                    del self._segs[i + 1:]
+                    self._segs.append((float(t), p, float(uu[k]), None))
+                    self.setpoint = float(uu[k])
+                return
+
+    def _cut(self, t: float) -> None:
+        """Drop segments that start at or after ``t`` (a command replaces what was planned)."""
+        while len(self._segs) > 1 and self._segs[-1][0] >= t:
+            self._segs.pop()
+
+    def _prune(self, t: float) -> None:
+        while len(self._segs) > 2 and self._segs[1][0] < t - self.KEEP_S:
+            self._segs.pop(0)
+
+    def pressure_at(self, t: np.ndarray) -> np.ndarray:
+        """Line pressure (kPa) at ascending times ``t`` (s)."""
+        t = np.asarray(t, float)
+        out = np.empty(t.size)
+        if t.size == 0:
+            return out
+        starts = [s[0] for s in self._segs]
+        idx = np.maximum(np.searchsorted(starts, t, side="right") - 1, 0)
+        for i in range(int(idx[0]), int(idx[-1]) + 1):
+            m = idx == i if idx[0] != idx[-1] else slice(None)
+            tt = t[m]
+            if tt.size == 0:
+                continue
+            t0, p0, u, wave = self._segs[i]
+            if wave is not None:
+                dt, knots, uu = wave
+                k = np.clip(((tt - t0) / dt).astype(np.int64), 0, uu.size - 1)
+                el = tt - (t0 + k * dt)
+                a = np.exp(-np.maximum(el, 0.0) / self.model.tau_s)
+                out[m] = uu[k] + (knots[k] - uu[k]) * a
+            elif u is None:
+                out[m] = p0
+            else:
+                self.model.pressure, self.model.setpoint, self.model.stuck = p0, u, False
+                out[m] = self.model.run(tt, t0)
+        return out

@@ -25,7 +25,7 @@ from ..instruments.config import RigConfig, builtin_sim
 
 from .arduino import SimArduino, StepperState
 from .daqmx import SimDaqmx
-from .physics import ActuatorModel, PhysicsError, SupplyLine, air_compliance_volume, synthetic_curve
+from .physics import ActuatorModel, LineHistory, PhysicsError, air_compliance_volume, synthetic_curve
 
 
 @dataclass
@@ -176,10 +176,13 @@ class SimRig:
         virtual: bool = True,
         clock_start_s: float = 0.0,
         history_ul=None,
+        loading_history=(),
     ) -> None:
         """``clock_start_s``: where the rig clock starts (a resume continues its run's clock);
         ``history_ul``: the volume history the actuator has already been through (a resumed
-        run's record), replayed so that it is the same, conditioned object."""
+        run's record), replayed so that it is the same, conditioned object;
+        ``loading_history``: its stretches of cyclic loading through the valve as
+        (t_start, t_end, cycles), likewise."""
         self.config = config or builtin_sim()
         self.clock = (VirtualClock(clock_start_s) if virtual else RealClock(clock_start_s))
         self.noise = noise or Noise()
@@ -192,10 +195,19 @@ class SimRig:
         if self.faults.burst_kpa is not None:
             self.actuator.burst_kpa = self.faults.burst_kpa
         if history_ul is not None and len(history_ul):
-            self.actuator.condition(np.asarray(history_ul, float))
+            h = np.asarray(history_ul, float)
+            self.actuator.condition(h[np.isfinite(h)])
+        for t_a, t_b, n in loading_history:
+            self.actuator.relax_to(t_a)
+            self.actuator.cycles += int(n)
+            self.actuator.loaded(int(n))
+            self.actuator.rest_from(t_b)
+        self.actuator.rest_from(clock_start_s)
+        self.actuator.relax_to(clock_start_s)
         self.line_actuators = line_actuators or {}
         self.air_ul = air_ul
-        self.line = SupplyLine(max_kpa=self.config.valve.full_scale_kpa)
+        self.line = LineHistory(max_kpa=self.config.valve.full_scale_kpa, t0=clock_start_s)
+        self._main_t = clock_start_s  # the pump actuator's state under the line is known to here
         self.stopcock = "pump"  # "pump": syringe to actuator; "reservoir"; "valve"
         # the simulated chassis: an NI 9215 in slot 1 (transducer on ai0), an AO module in slot 2;
         # a rig config naming any other channel fails as it would on the bench
@@ -255,11 +267,37 @@ class SimRig:
 
     def _set_valve(self, fraction: float) -> None:
         """Valve reference as a fraction of full scale."""
-        self._advance_line(self.clock.now())
-        stuck = (self.faults.valve_stuck_at is not None
-                 and self.clock.now() >= self.faults.valve_stuck_at)
-        if not stuck:
-            self.line.setpoint = fraction * self.config.valve.full_scale_kpa
+        now = self.clock.now()
+        self._advance_line(now)
+        self._line_pressure(np.array([now]))  # a valve due to stick has stuck: it ignores this
+        self.line.set(now, fraction * self.config.valve.full_scale_kpa)
+
+    def on_ao_wave(self, channel: str, t0: float, dt: float, volts: np.ndarray,
+                   samples: int) -> float:
+        """A hardware-timed analog output starts at ``t0``; returns when it ends."""
+        v = self.config.valve
+        if v.output != "daq" or channel != v.channel:
+            return t0 + samples * dt
+        self._advance_line(t0)
+        self._line_pressure(np.array([t0]))  # a valve stuck before now stays stuck
+        return self.line.wave(t0, dt, np.asarray(volts) / 10.0 * v.full_scale_kpa, samples)
+
+    def on_ao_stop(self, channel: str, t: float) -> None:
+        v = self.config.valve
+        if v.output == "daq" and channel == v.channel:
+            self._advance_line(t)
+            self.line.cancel(t)
+
+    def line_kpa(self) -> float:
+        """The supply line's pressure now (kPa)."""
+        return float(self._line_pressure(np.array([self.clock.now()]))[0])
+
+    def _line_pressure(self, t: np.ndarray) -> np.ndarray:
+        """Line pressure at ascending times ``t``, with a valve that sticks on schedule."""
+        at = self.faults.valve_stuck_at
+        if at is not None and self.line.stuck_since is None and t[-1] >= at:
+            self.line.stick(at, self.faults.valve_stuck_kpa)
+        return self.line.pressure_at(t)
 
     def on_ao(self, channel: str, volts: float) -> None:
         v = self.config.valve
@@ -273,7 +311,8 @@ class SimRig:
         if v.feedback_pin is None:
             return {}
         self._advance_line(t)
-        frac = self.line.pressure / v.full_scale_kpa * v.feedback_full_scale
+        p = float(self._line_pressure(np.array([t]))[0])
+        frac = p / v.full_scale_kpa * v.feedback_full_scale
         return {v.feedback_pin: int(round(min(max(frac, 0.0), 1.0) * 1023))}
 
     def key_inputs(self, t: float) -> dict[int, bool]:
@@ -294,8 +333,14 @@ class SimRig:
             raise ValueError(f"stopcock position {where!r}: expected pump, reservoir or valve")
         now = self.clock.now()
         with self._lock:
+            if self.stopcock == "valve":
+                self._advance_main(now)
+                self.actuator.rest_from(now)
             self._vol_base = self._actuator_volume(np.array([now]))[0]
             self._pump_zero = float(self.syringe_position(np.array([now]))[0])
+            if where == "valve" and self.stopcock != "valve":
+                self._main_t = now
+                self.actuator.relax_to(now)
             self.stopcock = where
 
     def set_load(self, f_y_n: float) -> None:
@@ -363,12 +408,15 @@ class SimRig:
         """Pressure at the transducer (kPa) at ascending times ``t`` (advances the physics)."""
         with self._lock:
             if self.stopcock == "valve":
-                p = self._advance_line_samples(t)
+                p = self._line_pressure(t)
+                self._advance_main(float(t[-1]))
                 self._last_t = float(t[-1])
-                return p
+                # a burst actuator vents the line through the hole faster than the valve fills it
+                return p * 0.05 if self.actuator.burst else p
             if self.stopcock == "reservoir":
                 self._last_t = float(t[-1])
                 return np.zeros(t.size)
+            self.actuator.relax_to(float(t[-1]))
             dt = np.diff(np.concatenate([[self._last_t], t]))
             v = self._actuator_volume(t)
             if self.faults.leak_ul_s_per_kpa > 0 and t[-1] >= self.faults.leak_at:
@@ -388,42 +436,40 @@ class SimRig:
             self._last_t, self._last_v, self._last_p = float(t[-1]), float(v[-1]), float(p[-1])
             return p
 
+    MAIN_DT_S = 0.01  # the pump actuator follows the line on this grid (every snap is caught)
+
+    def _advance_main(self, t: float) -> None:
+        """The actuator on the valve's line (stopcock "valve") follows the line pressure up to
+        ``t``: its snaps count as cycles, and as loading for the viscoelastic shift."""
+        if t <= self._main_t:
+            return
+        t0 = self._main_t
+        while t0 < t:
+            t1 = min(t, t0 + 2e5 * self.MAIN_DT_S)
+            grid = np.arange(t0 + self.MAIN_DT_S, t1 + 1e-12, self.MAIN_DT_S)
+            if grid.size == 0 or grid[-1] < t1:
+                grid = np.append(grid, t1)
+            before = self.actuator.cycles
+            self.actuator.respond_pressure(self._line_pressure(grid))
+            self.actuator.loaded(self.actuator.cycles - before)
+            t0 = t1
+        self._main_t = t
+
     def _advance_line(self, t: float) -> None:
+        """The actuators on the line (the piano) and their key contacts, up to ``t``."""
         if t <= self._line_t:
             return
         if not self.line_actuators:
-            # nothing on the line needs its history: the closed form gives the end exactly
-            self._advance_line_samples(np.array([t]))
+            self._line_t = t
             return
         grid = np.arange(self._line_t + 1e-3, t + 1e-12, 1e-3)
         if grid.size == 0 or grid[-1] < t:
             grid = np.append(grid, t)
-        self._advance_line_samples(grid)
-
-    def _advance_line_samples(self, t: np.ndarray) -> np.ndarray:
-        t = t[t > self._line_t]
-        if t.size == 0:
-            return np.full(1, self.line.pressure)
-        at = self.faults.valve_stuck_at
-        if at is not None and self._line_t < at < t[-1]:
-            # the valve sticks inside this stretch: the line follows it up to then
-            before = t[t <= at]
-            grid = before if before.size and before[-1] == at else np.append(before, at)
-            head = self._advance_line_samples(grid)[:before.size]
-            after = t[t > at]
-            tail = self._advance_line_samples(after) if after.size else np.empty(0)
-            return np.concatenate([head, tail])
-        stuck = at is not None and t[0] > at
-        if stuck and self.faults.valve_stuck_kpa is not None:
-            self.line.setpoint = self.faults.valve_stuck_kpa  # jammed open at that pressure
-        else:
-            self.line.stuck = stuck
-        p = self.line.run(t, self._line_t)
-        self._line_t = float(t[-1])
+        p = self._line_pressure(grid)
+        self._line_t = float(grid[-1])
         for name, act in self.line_actuators.items():
             ext = act.respond_pressure(p)
             self._contacts[name] = bool(ext[-1])
-        return p
 
     def transducer_volts(self, t: np.ndarray) -> np.ndarray:
         """What the NI 9215 sees: gain, offset, drift, mains pickup, noise, 16-bit counts."""

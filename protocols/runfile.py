@@ -4,9 +4,10 @@ checkpoint, continued in place by a resume. Schema for third parties: docs/run-f
 * root attributes, written once at creation: ``format`` ("snapbench-run"), ``format_version``
   (2), ``protocol``, ``parameters``, ``rig``, ``calibration``, ``actuator`` (JSON),
   ``software``, ``notes``, ``start_time``.
-* ``status`` and ``end_time`` (scalars); ``samples`` (one row per pump step), ``events``
-  (the event log) and ``seals`` (one row per checkpoint): 1-D compound datasets, chunked,
-  appended to.
+* ``status`` and ``end_time`` (scalars); ``samples`` (one row per pump step, and the
+  decimated trace of a cyclic loading), ``cycles`` (one summary row per loading cycle of a
+  fatigue campaign), ``events`` (the event log) and ``seals`` (one row per checkpoint): 1-D
+  compound datasets, chunked, appended to.
 
 **Seals.** At a checkpoint the writer flushes and fsyncs the rows, then appends a seal (the row
 counts, a digest of every row so far and the plan's state) and fsyncs again. A reader trusts
@@ -42,10 +43,11 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..analysis.fatigue import SUMMARY_FIELDS
 from ..errors import InputError, bounded, one_line
 
 FORMAT = "snapbench-run"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3  # 3: the cycles table; its seals count and digest it too
 SAMPLE_FIELDS = {
     "t_s": "f8", "volume_ul": "f8", "p_kpa": "f8", "p_std_kpa": "f8", "count": "i4",
     "cycle": "i4", "stroke": "i4", "direction": "i1", "phase": "i1", "attempt": "i1",
@@ -53,8 +55,12 @@ SAMPLE_FIELDS = {
 }
 SAMPLE_DTYPE = np.dtype([(k, v) for k, v in SAMPLE_FIELDS.items()])
 EVENT_DTYPE = np.dtype([("t_s", "f8"), ("kind", "S16"), ("data", "S512"), ("attempt", "i1")])
+CYCLE_FIELDS = {**SUMMARY_FIELDS, "attempt": "i1"}
+CYCLE_DTYPE = np.dtype([(k, v) for k, v in CYCLE_FIELDS.items()])
 SEAL_DTYPE = np.dtype([("t_s", "f8"), ("wall_s", "f8"), ("samples", "i8"), ("events", "i8"),
-                       ("digest", "S32"), ("state", "S1024")])
+                       ("cycles", "i8"), ("digest", "S48"), ("state", "S1024")])
+SEAL_DTYPE_V2 = np.dtype([("t_s", "f8"), ("wall_s", "f8"), ("samples", "i8"), ("events", "i8"),
+                          ("digest", "S32"), ("state", "S1024")])
 STATUSES = ("running", "complete", "aborted", "crashed", "resumed")
 FINISHED = ("complete", "resumed")
 CHUNK = 1024
@@ -80,6 +86,7 @@ class _Digest:
     def __init__(self) -> None:
         self.samples = hashlib.blake2b(digest_size=8)
         self.events = hashlib.blake2b(digest_size=8)
+        self.cycles = hashlib.blake2b(digest_size=8)
 
     def add_samples(self, block: np.ndarray) -> None:
         b = np.array(block, SAMPLE_DTYPE, copy=True)
@@ -89,26 +96,34 @@ class _Digest:
     def add_events(self, block: np.ndarray) -> None:
         self.events.update(np.ascontiguousarray(block, EVENT_DTYPE).tobytes())
 
+    def add_cycles(self, block: np.ndarray) -> None:
+        self.cycles.update(np.ascontiguousarray(block, CYCLE_DTYPE).tobytes())
+
     def hexdigest(self) -> str:
-        return self.samples.hexdigest() + self.events.hexdigest()
+        """48 hex digits; a version-2 seal is the first 32 (it had no cycles)."""
+        return self.samples.hexdigest() + self.events.hexdigest() + self.cycles.hexdigest()
 
 
-def _verified_seals(samples: np.ndarray, events: np.ndarray, seals: np.ndarray) -> int:
+def _verified_seals(samples: np.ndarray, events: np.ndarray, cycles: np.ndarray,
+                    seals: np.ndarray) -> int:
     """Index of the last seal whose counts fit the file and whose digest matches, or -1.
 
     Seals are checked in order; the first that fails ends the trust (a later seal cannot be
     good if the rows of an earlier one are not)."""
     d = _Digest()
-    ns = ne = 0
+    ns = ne = nc = 0
     last = -1
     for k, s in enumerate(seals):
-        n_s, n_e = int(s["samples"]), int(s["events"])
-        if not (ns <= n_s <= samples.size and ne <= n_e <= events.size):
+        n_s, n_e, n_c = int(s["samples"]), int(s["events"]), int(s["cycles"])
+        if not (ns <= n_s <= samples.size and ne <= n_e <= events.size
+                and nc <= n_c <= cycles.size):
             break
         d.add_samples(samples[ns:n_s])
         d.add_events(events[ne:n_e])
-        ns, ne = n_s, n_e
-        if d.hexdigest().encode() != bytes(s["digest"]):
+        d.add_cycles(cycles[nc:n_c])
+        ns, ne, nc = n_s, n_e, n_c
+        want = bytes(s["digest"]).rstrip(b"\0")
+        if d.hexdigest().encode()[:len(want)] != want or len(want) not in (32, 48):
             break
         last = k
     return last
@@ -121,11 +136,30 @@ def _plausible_samples(tail: np.ndarray, t_prev: float) -> int:
     t = tail["t_s"]
     finite = (np.isfinite(t) & np.isfinite(tail["volume_ul"]) & np.isfinite(tail["p_kpa"])
               & np.isfinite(tail["p_std_kpa"]))
-    ok = (finite & (tail["count"] >= 1) & np.isin(tail["direction"], (-1, 1))
-          & np.isin(tail["phase"], (0, 1)) & (tail["attempt"] >= 0)
-          & (np.abs(tail["p_kpa"]) < 1e6) & (np.abs(tail["volume_ul"]) < 1e9))
+    # a loading trace (phase 2) has no syringe volume (NaN) and no direction (0)
+    trace = tail["phase"] == 2
+    finite = finite | (trace & np.isnan(tail["volume_ul"]) & np.isfinite(t)
+                       & np.isfinite(tail["p_kpa"]) & np.isfinite(tail["p_std_kpa"]))
+    ok = (finite & (tail["count"] >= 1)
+          & np.where(trace, tail["direction"] == 0, np.isin(tail["direction"], (-1, 1)))
+          & np.isin(tail["phase"], (0, 1, 2)) & (tail["attempt"] >= 0)
+          & (np.abs(tail["p_kpa"]) < 1e6) & ~(np.abs(tail["volume_ul"]) >= 1e9))
     with np.errstate(invalid="ignore"):
         ok &= np.diff(np.concatenate([[t_prev], t])) > 0
+    bad = np.flatnonzero(~ok)
+    return int(bad[0]) if bad.size else tail.size
+
+
+def _plausible_cycles(tail: np.ndarray, next_cycle: int, t_prev: float) -> int:
+    """How many rows at the start of an unsealed cycles tail are summaries that continue the
+    count (each the next cycle, later than the last)."""
+    if tail.size == 0:
+        return 0
+    want = next_cycle + np.arange(tail.size)
+    with np.errstate(invalid="ignore"):
+        ok = ((tail["cycle"] == want) & np.isfinite(tail["t_s"])
+              & (np.diff(np.concatenate([[t_prev], tail["t_s"]])) > 0)
+              & np.isin(tail["reached"], (0, 1)) & (tail["attempt"] >= 0))
     bad = np.flatnonzero(~ok)
     return int(bad[0]) if bad.size else tail.size
 
@@ -154,7 +188,7 @@ def _create_datasets(f: h5py.File, status: str) -> None:
     f.create_dataset("status", data=np.bytes_(status.encode()), dtype="S16")
     f.create_dataset("end_time", data=np.bytes_(b""), dtype="S32")
     for name, dt, chunk in (("samples", SAMPLE_DTYPE, CHUNK), ("events", EVENT_DTYPE, 64),
-                            ("seals", SEAL_DTYPE, 16)):
+                            ("cycles", CYCLE_DTYPE, CHUNK), ("seals", SEAL_DTYPE, 16)):
         f.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(chunk,))
 
 
@@ -219,6 +253,7 @@ class RunWriter:
         d = _Digest()
         d.add_samples(run.raw_samples)
         d.add_events(run.raw_events)
+        d.add_cycles(run.raw_cycles)
         self = cls.__new__(cls)
         self.path = path
         try:
@@ -226,8 +261,8 @@ class RunWriter:
         except OSError as e:
             raise RunFileError(f"{path}: cannot be opened for writing ({one_line(str(e), 160)})"
                                ) from None
-        if (f["samples"].shape[0], f["events"].shape[0]) != (run.raw_samples.size,
-                                                             run.raw_events.size):
+        if (f["samples"].shape[0], f["events"].shape[0], f["cycles"].shape[0]) != (
+                run.raw_samples.size, run.raw_events.size, run.raw_cycles.size):
             f.close()  # every row of a rebased file is trusted: anything else is not ours
             raise RunFileError(f"{path}: changed since it was prepared for the resume")
         del f.attrs["rebased_for_attempt"]  # attributes are fixed once SWMR starts
@@ -243,8 +278,11 @@ class RunWriter:
         self._samples = f["samples"]
         self._events = f["events"]
         self._seals = f["seals"]
+        self._cycles = f["cycles"]
         self.n = self._samples.shape[0]
         self.n_events = self._events.shape[0]
+        self.n_cycles = self._cycles.shape[0]
+        self._pending_cycles: list[np.ndarray] = []
         self._digest = digest
         self._pending: list[np.ndarray] = []
         self._pending_rows = 0
@@ -284,13 +322,33 @@ class RunWriter:
                 or time.monotonic() - self._flushed_at >= self.FLUSH_INTERVAL_S):
             self.flush()
 
+    def append_cycles(self, rows: np.ndarray) -> None:
+        """Append loading-cycle summaries (the fields of ``CYCLE_DTYPE`` but ``attempt``),
+        written with the next flush of the samples."""
+        if len(rows) == 0:
+            return
+        block = np.zeros(len(rows), CYCLE_DTYPE)
+        for name in CYCLE_FIELDS:
+            if name != "attempt":
+                block[name] = rows[name]
+        block["attempt"] = self.attempt
+        self._pending_cycles.append(block)
+        self._digest.add_cycles(block)
+        self.n_cycles += block.size
+        if time.monotonic() - self._flushed_at >= self.FLUSH_INTERVAL_S:
+            self.flush()
+
     def flush(self) -> None:
-        """Write the buffered sample rows and flush the file (readers see everything)."""
+        """Write the buffered rows and flush the file (readers see everything)."""
         if self._pending:
             block = np.concatenate(self._pending) if len(self._pending) > 1 else self._pending[0]
             self._write(self._samples, self.n - block.size, block)
             self._pending = []
             self._pending_rows = 0
+        if self._pending_cycles:
+            block = np.concatenate(self._pending_cycles)
+            self._write(self._cycles, self.n_cycles - block.size, block)
+            self._pending_cycles = []
         self.f.flush()
         self._flushed_at = time.monotonic()
 
@@ -313,7 +371,7 @@ class RunWriter:
         self.flush()
         _fsync_file(self.f)  # the rows reach the disk before the seal that vouches for them
         row = np.array([(t_s, datetime.now(timezone.utc).timestamp(), self.n, self.n_events,
-                         self._digest.hexdigest().encode(), blob)], SEAL_DTYPE)
+                         self.n_cycles, self._digest.hexdigest().encode(), blob)], SEAL_DTYPE)
         self._write(self._seals, self._seals.shape[0], row)
         _fsync_file(self.f)
 
@@ -357,6 +415,7 @@ class Run:
     raw_samples: np.ndarray | None = field(default=None, repr=False)
     raw_events: np.ndarray | None = field(default=None, repr=False)
     rebased: int | None = None  # the attempt a rebased file is ready for, else None
+    raw_cycles: np.ndarray = field(default_factory=lambda: np.zeros(0, CYCLE_DTYPE), repr=False)
 
     @property
     def parameters(self) -> dict:
@@ -391,10 +450,16 @@ class Run:
         if t.get("seals_in_file", 0) > t.get("seals", 0):
             bad.append(f"{t['seals_in_file'] - t['seals']} of {t['seals_in_file']} seals do "
                        "not verify")
-        if t.get("dropped_samples") or t.get("dropped_events"):
-            bad.append(f"{t['dropped_samples']} sample rows and {t['dropped_events']} events "
-                       "after the last good seal are not readable data")
+        if t.get("dropped_samples") or t.get("dropped_events") or t.get("dropped_cycles"):
+            bad.append(f"{t['dropped_samples']} sample rows, {t['dropped_events']} events "
+                       f"and {t.get('dropped_cycles', 0)} cycle summaries after the last good "
+                       "seal are not readable data")
         return "; ".join(bad) or None
+
+    @property
+    def cycles(self) -> np.ndarray:
+        """The loading-cycle summaries (CYCLE_DTYPE rows; empty but for fatigue runs)."""
+        return self.raw_cycles
 
     def measurement(self) -> dict[str, np.ndarray]:
         """The measurement record: phase 0, without the rows a resume measured again."""
@@ -517,11 +582,11 @@ def _read_open(path: str, f: h5py.File) -> Run:
     if _decode(f.attrs.get("format", "")) != FORMAT:
         raise RunFileError(f"{path}: not a snapbench run file (format attribute missing)")
     version = int(f.attrs.get("format_version", 0))
-    if version not in (1, 2):
+    if version not in (1, 2, 3):
         raise RunFileError(f"{path}: run-file format version {version}; this snapbench reads "
-                           f"1 and {FORMAT_VERSION}")
+                           f"1 to {FORMAT_VERSION}")
     attrs = {k: _attr(v) for k, v in f.attrs.items()}
-    for name in ("samples", "events", "seals"):
+    for name in ("samples", "events", "cycles", "seals"):
         if name in f and isinstance(f[name], h5py.Dataset):
             f[name].refresh()
     status = _decode(f["status"][()]).strip("\x00")
@@ -533,19 +598,32 @@ def _read_open(path: str, f: h5py.File) -> Run:
     else:
         samples = np.asarray(f["samples"][:], SAMPLE_DTYPE)
         events = np.asarray(f["events"][:], EVENT_DTYPE)
-        seals = np.asarray(f["seals"][:], SEAL_DTYPE)
-    last = _verified_seals(samples, events, seals) if version == 2 else -1
+        if version == 2:
+            old = np.asarray(f["seals"][:], SEAL_DTYPE_V2)
+            seals = np.zeros(old.size, SEAL_DTYPE)
+            for k in SEAL_DTYPE_V2.names:
+                seals[k] = old[k]
+        else:
+            seals = np.asarray(f["seals"][:], SEAL_DTYPE)
+    cycles = (np.asarray(f["cycles"][:], CYCLE_DTYPE) if version >= 3 and "cycles" in f
+              else np.zeros(0, CYCLE_DTYPE))
+    last = _verified_seals(samples, events, cycles, seals) if version >= 2 else -1
     n_s = int(seals[last]["samples"]) if last >= 0 else 0
     n_e = int(seals[last]["events"]) if last >= 0 else 0
+    n_c = int(seals[last]["cycles"]) if last >= 0 else 0
     t_prev = float(samples["t_s"][n_s - 1]) if n_s else -np.inf
     keep_s = n_s + _plausible_samples(samples[n_s:], t_prev)
     keep_e = n_e + _plausible_events(events[n_e:])
-    trust = {"sealed_samples": n_s, "sealed_events": n_e, "seals": last + 1,
-             "seals_in_file": int(seals.size),
+    keep_c = n_c + _plausible_cycles(cycles[n_c:], int(cycles["cycle"][n_c - 1]) + 1 if n_c
+                                     else 0, float(cycles["t_s"][n_c - 1]) if n_c else -np.inf)
+    trust = {"sealed_samples": n_s, "sealed_events": n_e, "sealed_cycles": n_c,
+             "seals": last + 1, "seals_in_file": int(seals.size),
              "unsealed_samples": keep_s - n_s, "unsealed_events": keep_e - n_e,
+             "unsealed_cycles": keep_c - n_c,
              "dropped_samples": int(samples.size - keep_s),
-             "dropped_events": int(events.size - keep_e)}
-    samples, events = samples[:keep_s], events[:keep_e]
+             "dropped_events": int(events.size - keep_e),
+             "dropped_cycles": int(cycles.size - keep_c)}
+    samples, events, cycles = samples[:keep_s], events[:keep_e], cycles[:keep_c]
     ev_list = [{"t_s": float(e["t_s"]), "kind": bytes(e["kind"]).decode("ascii"),
                 "data": json.loads(bytes(e["data"]).decode()), "attempt": int(e["attempt"])}
                for e in events]
@@ -557,12 +635,13 @@ def _read_open(path: str, f: h5py.File) -> Run:
             state = {}
         seal_list.append({"t_s": float(s["t_s"]), "wall_s": float(s["wall_s"]),
                           "samples": int(s["samples"]), "events": int(s["events"]),
+                          "cycles": int(s["cycles"]),
                           "state": state if isinstance(state, dict) else {}})
     if version == 1:
         with contextlib.suppress(Exception):
             state = json.loads(_decode(f["checkpoint"][()]) or "{}")
             seal_list = [{"t_s": float("nan"), "wall_s": float("nan"), "samples": keep_s,
-                          "events": keep_e, "state": state}]
+                          "events": keep_e, "cycles": 0, "state": state}]
     analysis = None
     if "analysis" in f:
         with contextlib.suppress(Exception):
@@ -570,7 +649,8 @@ def _read_open(path: str, f: h5py.File) -> Run:
     rebased = attrs.get("rebased_for_attempt")
     return Run(attrs, status, end_time, {k: samples[k].copy() for k in SAMPLE_FIELDS},
                ev_list, seal_list, analysis, version, trust, samples, events,
-               int(rebased) if rebased is not None and status != "running" else None)
+               int(rebased) if rebased is not None and status != "running" else None,
+               raw_cycles=cycles)
 
 
 def _read_v1(f: h5py.File):
@@ -626,10 +706,15 @@ def rebase(path: str | Path) -> Run:
     beside itself and moved over it in one rename: every trusted row, the plausible unsealed
     tail marked ``superseded`` (the plan goes back to the last seal and measures it again),
     the verified seals, and a ``recovery`` event that counts what was kept and left out.
+
+    Loading-cycle summaries are the exception: each row is a cycle that happened, and a
+    resume continues after the last of them (the fatigue plan counts them), so the plausible
+    unsealed ones are kept as they are, with the trace rows of those cycles. A version-2 file
+    is rewritten as version 3.
     """
     path = Path(path)
     run = read(path)
-    if run.format_version != FORMAT_VERSION:
+    if run.format_version not in (2, FORMAT_VERSION):
         raise RunFileError(f"{path}: a format-version-{run.format_version} run file cannot be "
                            "resumed (`snapbench analyze` still reads it)")
     if run.finished:
@@ -642,7 +727,11 @@ def rebase(path: str | Path) -> Run:
         backup = _backup_name(path)
         _atomic_copy(path, backup)
     samples = np.array(run.raw_samples, SAMPLE_DTYPE, copy=True)
-    samples["superseded"][run.trust["sealed_samples"]:] = 1
+    cycles = np.array(run.raw_cycles, CYCLE_DTYPE, copy=True)
+    logged = int(cycles["cycle"][-1]) + 1 if cycles.size else 0
+    tail = samples[run.trust["sealed_samples"]:]
+    tail["superseded"] = np.where((tail["phase"] == 2) & (tail["cycle"] < logged), 0, 1)
+    samples[run.trust["sealed_samples"]:] = tail
     events = np.array(run.raw_events, EVENT_DTYPE, copy=True)
     seals = _seal_rows(run)
     t_last = max([0.0, *samples["t_s"][-1:].tolist(), *events["t_s"][-1:].tolist()])
@@ -655,10 +744,12 @@ def rebase(path: str | Path) -> Run:
         for k, v in run.attrs.items():
             if k != "rebased_for_attempt":
                 f.attrs[k] = v
+        f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["rebased_for_attempt"] = attempt
         _create_datasets(f, "crashed" if run.status == "running" else run.status)
         f["end_time"][()] = np.bytes_(run.end_time.encode()[:32])
-        for name, block in (("samples", samples), ("events", events), ("seals", seals)):
+        for name, block in (("samples", samples), ("events", events), ("cycles", cycles),
+                            ("seals", seals)):
             f[name].resize((block.size,))
             if block.size:
                 f[name][:] = block
@@ -671,12 +762,13 @@ def rebase(path: str | Path) -> Run:
 def _seal_rows(run: Run) -> np.ndarray:
     out = np.zeros(len(run.seals), SEAL_DTYPE)
     d = _Digest()
-    ns = ne = 0
+    ns = ne = nc = 0
     for k, s in enumerate(run.seals):
         d.add_samples(run.raw_samples[ns:s["samples"]])
         d.add_events(run.raw_events[ne:s["events"]])
-        ns, ne = s["samples"], s["events"]
-        out[k] = (s["t_s"], s["wall_s"], ns, ne, d.hexdigest().encode(),
+        d.add_cycles(run.raw_cycles[nc:s["cycles"]])
+        ns, ne, nc = s["samples"], s["events"], s["cycles"]
+        out[k] = (s["t_s"], s["wall_s"], ns, ne, nc, d.hexdigest().encode(),
                   json.dumps(s["state"]).encode())
     return out
 

@@ -67,17 +67,18 @@ def test_travel_limits_refuse_to_run_past_the_syringe():
 
 
 def test_valve_pwm_reaches_the_line():
-    with rig_with() as rig:
+    cfg = builtin_sim()
+    with open_rig(replace(cfg, valve=replace(cfg.valve, output="pwm"))) as rig:
         rig.valve.set_kpa(30.0)
         rig.clock.sleep(0.5)
         assert rig.sim.line.setpoint == pytest.approx(30.0, abs=200 / 255)
-        assert rig.sim.line.pressure == pytest.approx(rig.sim.line.setpoint, abs=0.05)
+        assert rig.sim.line_kpa() == pytest.approx(rig.sim.line.setpoint, abs=0.05)
         assert rig.sim.arduino.state.pwm[9] == pytest.approx(30 / 200, abs=1 / 255)
         with pytest.raises(ValueError, match="max_kpa"):
             rig.valve.set_kpa(61.0)
         rig.valve.vent()
         rig.clock.sleep(0.5)
-        assert rig.sim.line.pressure < 0.1
+        assert rig.sim.line_kpa() < 0.1
 
 
 def settle(rig, seconds=0.05):
