@@ -5,8 +5,13 @@ A loading cycle is a trapezoid: a rise from ``low`` to ``high`` over ``rise_s``,
 ``hold_high_s``, a fall over ``fall_s`` and a hold of ``hold_low_s`` (the paper: 0 to 30 kPa,
 1 s flanks, 4 s holds: 10 s a cycle, 139 h for 50,000). Each cycle is summarised from the
 mains-period means of the transducer: its peak and trough, the mean of the second half of
-each hold (the plateaus), whether both plateaus came within ``tol_kpa`` of the signal, and the
-10-90 % rise and fall times.
+each hold (the plateaus), whether the step between the plateaus came within ``tol_kpa`` of the
+signal's, and the 10-90 % rise and fall times.
+
+The step, not the plateaus themselves: a transducer's zero drifts over the days of a campaign
+(the simulated Keller's 0.05 kPa/h is 1 kPa in 20 h), which moves both plateaus alike, while a
+burst or a leak (the top not reached) or a valve that does not vent (the bottom not reached)
+shrinks the step.
 """
 
 from __future__ import annotations
@@ -101,8 +106,7 @@ def cycle_summaries(t_s, p_kpa, t0_s: float, first: int, n: int, shape: Trapezoi
     out["rise_s"] = _crossing_span(k, phase, p, n, shape.low_kpa, span, 0.0, b, rising=True)
     out["fall_s"] = _crossing_span(k, phase, p, n, shape.low_kpa, span, b, T, rising=False)
     with np.errstate(invalid="ignore"):
-        out["reached"] = ((np.abs(out["high_kpa"] - shape.high_kpa) <= tol_kpa)
-                          & (np.abs(out["low_kpa"] - shape.low_kpa) <= tol_kpa))
+        out["reached"] = np.abs(out["high_kpa"] - out["low_kpa"] - span) <= tol_kpa
     return out
 
 

@@ -146,3 +146,42 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> Non
     b.set_title("B  isobaric thresholds against load")
     b.legend(fontsize=7)
     _save(fig, path)
+
+
+def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
+    """Fig. 2B: (i) p_max and p_min after N loading cycles, each on its own scale with its
+    N = 0 value dashed; (ii) the PV curves of the first and the last characterisation."""
+    plt = _plt()
+    fig = plt.figure(figsize=(11, 4.6), constrained_layout=True)
+    grid = fig.add_gridspec(2, 2)
+    axes = {"p_max": fig.add_subplot(grid[0, 0]), "p_min": None}
+    axes["p_min"] = fig.add_subplot(grid[1, 0], sharex=axes["p_max"])
+    a2 = fig.add_subplot(grid[:, 1])
+    chars = analysis["characterisations"]
+    n = np.array([c["cycle"] for c in chars], float)
+    for q, color, mk in (("p_max", "tab:blue", "v"), ("p_min", "tab:orange", "^")):
+        ax = axes[q]
+        y = np.array([np.nan if c[f"{q}_kpa"] is None else c[f"{q}_kpa"] for c in chars])
+        e = np.array([c.get(f"{q}_std_kpa") or 0.0 for c in chars])
+        ax.errorbar(n, y, yerr=e, fmt=mk, color=color, ms=6, capsize=3, label=q)
+        n0 = (analysis.get("n0") or {}).get(f"{q}_kpa")
+        if n0 is not None:
+            ax.axhline(n0, color=color, ls="--", lw=1, label="N = 0")
+        ax.set_ylabel(f"{q} (kPa)")
+        ax.legend(fontsize=8, loc="best")
+        ax.set_xscale("symlog", linthresh=1.0)
+    axes["p_min"].set_xlabel("loading cycles N")
+    stop = analysis.get("stopped")
+    axes["p_max"].set_title(
+        f"{analysis['cycles_completed']:,} of {analysis['cycles_planned']:,} loading cycles"
+        + (f" (stopped: {stop})" if stop else ""), fontsize=9)
+    first, last = chars[0], chars[-1]
+    for c, color in ((first, "tab:blue"), (last, "tab:red"))[:1 if last is first else 2]:
+        k = c["characterisation"]  # its PV cycles are numbered through the campaign
+        mask = (m["cycle"] >= k * pv_cycles) & (m["cycle"] < (k + 1) * pv_cycles)
+        _curves(a2, m, mask, f"N = {c['cycle']:,}", color)
+    a2.set_xlabel("volume ΔV (µL)")
+    a2.set_ylabel("pressure p (kPa)")
+    a2.set_title("PV curves, first and last characterisation", fontsize=9)
+    a2.legend(fontsize=8)
+    _save(fig, path)

@@ -133,10 +133,11 @@ class Rig:
         """Play ``periods`` periods of a loading waveform (kPa per sample at ``rate_hz``) on
         the valve, timed by the DAQ output, while the transducer streams at ``log_rate_hz``.
 
-        ``on_block(first, n, t0, t, p)`` gets every ``block_periods`` periods: the index of the
-        block's first period (counting from 0 in this call), how many, the clock time period
-        0 began (s) and the mains-period means of the block's samples (times s, kPa; mains
-        rejected, as for a pump step). It may raise to stop the loading; the rig is then left
+        ``on_block(first, n, t0, t, p, p_std, count)`` gets every ``block_periods`` periods:
+        the index of the block's first period (counting from 0 in this call), how many, the
+        clock time period 0 began (s), and the mean time, mean and standard deviation of every
+        mains period of the block's samples (s, kPa, kPa; mains rejected, as for a pump step),
+        ``count`` samples each. It may raise to stop the loading; the rig is then left
         safe (valve vented). The stream goes back to its configured rate afterwards.
         """
         tc = self.config.transducer
@@ -164,8 +165,9 @@ class Rig:
                     p = np.concatenate([rest_p, p])
                     m = (t.size // group) * group
                     rest_t, rest_p = t[m:], p[m:]
+                    pg = p[:m].reshape(-1, group)
                     on_block(done, k, t0, t[:m].reshape(-1, group).mean(axis=1),
-                             p[:m].reshape(-1, group).mean(axis=1))
+                             pg.mean(axis=1), pg.std(axis=1), group)
                     done += k
                 self.valve.wait_played(timeout_s=max(10.0, t_end - self.clock.now() + 10.0))
             finally:

@@ -467,6 +467,7 @@ class LineHistory:
         t_end = float(t) + samples * dt
         self._segs.append((t_end, float(knots[-1]), float(u[-1]), None))
         self.setpoint = float(u[-1])
+        self._prune(t)
         return t_end
 
     def _filter(self, p0: float, u: np.ndarray, dt: float) -> np.ndarray:

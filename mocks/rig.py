@@ -121,14 +121,17 @@ def parse_actuator_spec(spec: str) -> dict:
     """``"pmax=13.29kPa pmin=4.28kPa [vup=520uL vdown=300uL folds=2 ...]"`` -> kwargs (kPa, µL).
 
     Besides the curve's keys: ``viscous`` (kPa·s/µL: the rate dependence, inflation reads
-    higher by viscous x flow), ``drift`` (fractional change of the pressures per cycle, fatigue)
-    and ``mullins`` (initial softening fraction); see :func:`actuator_from_spec`."""
+    higher by viscous x flow), ``drift`` (fractional change of the pressures per cycle, fatigue),
+    ``mullins`` (initial softening fraction) and the viscoelastic shift of cyclic loading:
+    ``visco`` (kPa at p_max, saturated), ``viscocycles`` (loading cycles to get 63 % of it)
+    and ``viscorec`` (its recovery time at rest, s); see :func:`actuator_from_spec`."""
     units = {"kpa": 1.0, "pa": 1e-3, "bar": 100.0, "mbar": 0.1, "ul": 1.0, "ml": 1000.0,
-             "": 1.0, "mm": 1.0, "n": 1.0}
+             "": 1.0, "mm": 1.0, "n": 1.0, "s": 1.0, "min": 60.0, "h": 3600.0}
     keys = {"pmax": "p_max", "pmin": "p_min", "vpmax": "v_pmax", "vpmin": "v_pmin",
             "vup": "v_up", "vdown": "v_down", "vend": "v_end", "stroke": "stroke_mm",
             "folds": "folds", "viscous": "viscous_kpa_s_per_ul", "drift": "drift_per_cycle",
-            "mullins": "mullins"}
+            "mullins": "mullins", "visco": "visco_kpa_max", "viscocycles": "visco_cycles",
+            "viscorec": "visco_recovery_s"}
     out: dict = {}
     for tok in spec.replace(",", " ").split():
         m = re.fullmatch(r"([a-zA-Z_]+)=([-+0-9.eE]+)([a-zA-Z]*)", tok)
@@ -145,12 +148,16 @@ def parse_actuator_spec(spec: str) -> dict:
     for k in MODEL_KEYS:
         if k in out and not (out[k] == out[k] and abs(out[k]) < 1e6):
             raise PhysicsError(f"actuator spec {spec!r}: {k} must be a finite number")
-    if out.get("mullins", 0) < 0 or out.get("viscous_kpa_s_per_ul", 0) < 0:
-        raise PhysicsError(f"actuator spec {spec!r}: viscous and mullins must be >= 0")
+    if out.get("mullins", 0) < 0 or out.get("viscous_kpa_s_per_ul", 0) < 0 \
+            or out.get("visco_kpa_max", 0) < 0:
+        raise PhysicsError(f"actuator spec {spec!r}: viscous, mullins and visco must be >= 0")
+    if out.get("visco_cycles", 1) <= 0 or out.get("visco_recovery_s", 1) <= 0:
+        raise PhysicsError(f"actuator spec {spec!r}: viscocycles and viscorec must be > 0")
     return out
 
 
-MODEL_KEYS = ("viscous_kpa_s_per_ul", "drift_per_cycle", "mullins")
+MODEL_KEYS = ("viscous_kpa_s_per_ul", "drift_per_cycle", "mullins", "visco_kpa_max",
+              "visco_cycles", "visco_recovery_s")
 
 
 def actuator_from_spec(spec: str) -> tuple[ActuatorModel, dict]:

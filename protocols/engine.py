@@ -95,6 +95,35 @@ class VerifyVented:
 
 
 @dataclass
+class Now:
+    """Returns the rig clock's time (s): a plan that waits until a moment asks for it."""
+
+
+@dataclass
+class Load:
+    """Cyclic loading through the valve (S3.4): loading cycles ``first .. first + cycles - 1``
+    of a campaign, each a ``shape`` (analysis.fatigue.Trapezoid) played by the DAQ output at
+    ``ao_rate_hz``, the transducer logged at ``log_rate_hz`` and read every ``block_cycles``.
+
+    Every cycle's summary goes to the run file's cycles table, and the mains-period means of
+    every ``trace_every``-th cycle (and of a cycle that fails) to the samples as phase 2. The
+    loading stops (InstrumentError) at the first cycle whose step between the plateaus misses
+    the signal's by more than ``tol_kpa`` (a burst, a leak, a valve that does not vent) or
+    that peaks above the pressure ceiling. Returns the number
+    of cycles done."""
+
+    shape: Any
+    first: int
+    cycles: int
+    ao_rate_hz: float = 100.0
+    log_rate_hz: float = 250.0
+    block_cycles: int = 10
+    trace_every: int = 1000
+    tol_kpa: float = 1.0
+    planned: int = 0  # the campaign's total, for progress
+
+
+@dataclass
 class Note:
     """An event for the stream and the run file (e.g. the sync signal of a stroke)."""
 
@@ -103,6 +132,7 @@ class Note:
 
 
 Plan = Generator[Any, Any, None]
+STREAM_ONLY = ("sample", "loading_progress")  # events for the sinks, not the run file
 
 
 class Aborted(Exception):
@@ -198,7 +228,7 @@ class Engine:
     def emit(self, event: dict) -> None:
         for sink in self.sinks:
             sink(event)
-        if self.writer is not None and event["type"] not in ("sample",):
+        if self.writer is not None and event["type"] not in STREAM_ONLY:
             data = {k: v for k, v in event.items() if k not in ("type", "t_s")}
             self.writer.event(event.get("t_s", self.rig.clock.now()), event["type"], **data)
 
@@ -296,6 +326,10 @@ class Engine:
             self.emit({"type": "stroke_end", "t_s": now(), "cycle": msg.cycle,
                        "stroke": msg.stroke, "steps": len(samples)})
             return samples
+        if isinstance(msg, Load):
+            return self._load(msg)
+        if isinstance(msg, Now):
+            return rig.clock.now()
         if isinstance(msg, Draw):
             rig.pump.draw(msg.volume_ul, msg.rate_ul_s)
             self.emit({"type": "draw", "t_s": now(), "volume_ul": msg.volume_ul})
@@ -334,6 +368,70 @@ class Engine:
             self.emit({"type": msg.kind, "t_s": now(), **msg.data})
             return None
         raise TypeError(f"unknown plan message {msg!r}")
+
+    def _load(self, msg: Load) -> int:
+        from ..analysis.fatigue import cycle_summaries
+
+        rig = self.rig
+        shape = msg.shape
+        self.emit({"type": "loading", "t_s": rig.clock.now(), "first_cycle": msg.first,
+                   "cycles": msg.cycles})
+        done = [0]
+
+        def on_block(j, k, t0, t, p, p_std, count):
+            self._check_abort()
+            rows = cycle_summaries(t, p, t0, j, k, shape, msg.tol_kpa)
+            rows["cycle"] += msg.first
+            over = rows["peak_kpa"] > self.limits.p_ceiling_kpa
+            bad = np.flatnonzero((rows["reached"] == 0) | over)
+            if bad.size:
+                rows = rows[:bad[0] + 1]
+            if self.writer is not None:
+                self._trace(rows, t, p, p_std, count, msg, failed=bool(bad.size))
+                self.writer.append_cycles(rows)
+            done[0] = j + rows.size
+            last = rows[-1]
+            for f in self.sinks:
+                f({"type": "loading_progress", "t_s": float(last["t_s"]),
+                   "cycle": int(last["cycle"]) + 1, "planned": msg.planned,
+                   "peak_kpa": float(last["peak_kpa"]), "high_kpa": float(last["high_kpa"]),
+                   "low_kpa": float(last["low_kpa"])})
+            if bad.size:
+                c = int(last["cycle"])
+                if over[bad[0]]:
+                    raise InstrumentError(
+                        "rig", f"overpressure in loading cycle {c + 1}: {last['peak_kpa']:.1f} "
+                        f"kPa > ceiling {self.limits.p_ceiling_kpa:g} kPa",
+                        "the valve's setpoint and its supply regulator")
+                raise InstrumentError(
+                    "actuator", f"loading cycle {c + 1} missed its plateaus: held "
+                    f"{last['high_kpa']:.1f} and {last['low_kpa']:.1f} kPa, a step of "
+                    f"{last['high_kpa'] - last['low_kpa']:.1f} for "
+                    f"{shape.high_kpa - shape.low_kpa:g} (a burst or a leak?)",
+                    "the actuator membrane, the water reservoir's level and the loading line")
+
+        rig.cyclic_load(shape.samples(msg.ao_rate_hz), msg.ao_rate_hz, msg.cycles, on_block,
+                        log_rate_hz=msg.log_rate_hz, block_periods=msg.block_cycles)
+        self.emit({"type": "loaded", "t_s": rig.clock.now(), "cycles": done[0]})
+        return done[0]
+
+    def _trace(self, rows, t, p, p_std, count: int, msg: Load, *, failed: bool) -> None:
+        """The decimated raw record: the means of the cycles that are kept in full."""
+        keep = rows["cycle"] % msg.trace_every == 0
+        if failed:
+            keep[-1] = True
+        if not keep.any():
+            return
+        T = msg.shape.period_s
+        for r in rows[keep]:
+            m = (t >= r["t_s"]) & (t < r["t_s"] + T)
+            n = int(m.sum())
+            if n == 0:
+                continue
+            self.writer.append({
+                "t_s": t[m], "volume_ul": np.full(n, np.nan), "p_kpa": p[m],
+                "p_std_kpa": p_std[m], "count": np.full(n, count), "cycle": np.full(n, r["cycle"]),
+                "stroke": np.full(n, -1), "direction": np.zeros(n), "phase": np.full(n, 2)})
 
     def _pause(self) -> None:
         self.rig.safe()

@@ -152,56 +152,73 @@ def characterise(p: PVParams, segments: list[Segment], resume: dict | None = Non
         return  # everything was measured before the run stopped
     yield from _prime(p, prompt_keys(resume)[:-2])
     if phase != "measure":
-        pre = p.volume_ul * p.precondition_factor
-        prev = None
-        first = start if phase == "precondition" else 0
-        done = False
-        # a resume compares afresh (the curves before a re-prime are not comparable), so it
-        # gets at least two more cycles
-        last_down = None
-        for k in range(first, max(first + 2, p.precondition_max)):
-            up = yield Stroke(pre, p.rate_ul_s, cycle=k, stroke=2 * k, phase=1)
-            down = yield Stroke(-pre, p.rate_ul_s, cycle=k, stroke=2 * k + 1, phase=1)
-            yield from _balanced(p, last_down, up, down, "preconditioning", k)
-            last_down = down
-            if prev is not None:
-                change = curve_change(prev, up)
-                yield Note("precondition", {"cycle": k, "rms_change_kpa": change})
-                done = change < p.precondition_tol_kpa
-            prev = up
-            if done:
-                break
-            yield VerifyVented()
-            yield Checkpoint({"phase": "precondition", "cycle": k + 1})
-        yield Note("precondition", {"cycles": k + 1, "converged": done})
+        yield from precondition(p, state)
         start = 0
-        yield VerifyVented()
-        yield Checkpoint({"phase": "measure", "cycle": 0})
     c0 = 0
     for i, seg in enumerate(segments):
-        c1 = c0 + seg.cycles
-        last_down = None
-        if start < c1:
-            yield Note("segment", {"segment": i, "first_cycle": c0, "cycles": seg.cycles,
-                                   "rate_ul_s": seg.rate_ul_s, **seg.label})
-            if seg.zero:
-                yield Zero(p.zero_s)  # each rate as its own S3.2 run: its own step 6
-            for msg in seg.before:
-                yield msg
-        for c in range(max(start, c0), c1):
-            for msg in seg.each_cycle:
-                yield msg
-            yield Note("sync", {"edge": "start", "cycle": c, "stroke": 2 * c})
-            up = yield Stroke(p.volume_ul, seg.rate_ul_s, cycle=c, stroke=2 * c)
-            yield Note("sync", {"edge": "end", "cycle": c, "stroke": 2 * c})
-            yield Note("sync", {"edge": "start", "cycle": c, "stroke": 2 * c + 1})
-            down = yield Stroke(-p.volume_ul, seg.rate_ul_s, cycle=c, stroke=2 * c + 1)
-            yield Note("sync", {"edge": "end", "cycle": c, "stroke": 2 * c + 1})
-            yield from _balanced(p, last_down, up, down, "measurement", c)
-            last_down = down
-            yield VerifyVented()
-            yield Checkpoint({"phase": "measure", "cycle": c + 1})
-        c0 = c1
+        yield from measure(p, i, seg, c0, start)
+        c0 += seg.cycles
+
+
+def precondition(p: PVParams, state: dict, extra: dict | None = None):
+    """Step 7: strokes ``precondition_factor`` beyond the measurement range until two
+    successive inflations differ by less than ``precondition_tol_kpa`` (RMS), a checkpoint
+    after each; ends with the checkpoint that starts the measurement. ``state``: a resumed
+    run's checkpoint ({} for a new one); ``extra``: more state for every checkpoint."""
+    extra = extra or {}
+    pre = p.volume_ul * p.precondition_factor
+    prev = None
+    first = int(state.get("cycle", 0)) if state.get("phase") == "precondition" else 0
+    done = False
+    # a resume compares afresh (the curves before a re-prime are not comparable), so it
+    # gets at least two more cycles
+    last_down = None
+    for k in range(first, max(first + 2, p.precondition_max)):
+        up = yield Stroke(pre, p.rate_ul_s, cycle=k, stroke=2 * k, phase=1)
+        down = yield Stroke(-pre, p.rate_ul_s, cycle=k, stroke=2 * k + 1, phase=1)
+        yield from _balanced(p, last_down, up, down, "preconditioning", k)
+        last_down = down
+        if prev is not None:
+            change = curve_change(prev, up)
+            yield Note("precondition", {"cycle": k, "rms_change_kpa": change})
+            done = change < p.precondition_tol_kpa
+        prev = up
+        if done:
+            break
+        yield VerifyVented()
+        yield Checkpoint({"phase": "precondition", "cycle": k + 1, **extra})
+    yield Note("precondition", {"cycles": k + 1, "converged": done})
+    yield VerifyVented()
+    yield Checkpoint({"phase": "measure", "cycle": 0, **extra})
+
+
+def measure(p: PVParams, i: int, seg: Segment, c0: int, start: int, extra: dict | None = None):
+    """Segment ``i``: its cycles ``c0 .. c0 + seg.cycles - 1`` from ``start`` on (those
+    before were measured before a resume), a checkpoint after each with ``extra`` state."""
+    extra = extra or {}
+    c1 = c0 + seg.cycles
+    if start >= c1:
+        return
+    last_down = None
+    yield Note("segment", {"segment": i, "first_cycle": c0, "cycles": seg.cycles,
+                           "rate_ul_s": seg.rate_ul_s, **seg.label})
+    if seg.zero:
+        yield Zero(p.zero_s)  # each rate as its own S3.2 run: its own step 6
+    for msg in seg.before:
+        yield msg
+    for c in range(max(start, c0), c1):
+        for msg in seg.each_cycle:
+            yield msg
+        yield Note("sync", {"edge": "start", "cycle": c, "stroke": 2 * c})
+        up = yield Stroke(p.volume_ul, seg.rate_ul_s, cycle=c, stroke=2 * c)
+        yield Note("sync", {"edge": "end", "cycle": c, "stroke": 2 * c})
+        yield Note("sync", {"edge": "start", "cycle": c, "stroke": 2 * c + 1})
+        down = yield Stroke(-p.volume_ul, seg.rate_ul_s, cycle=c, stroke=2 * c + 1)
+        yield Note("sync", {"edge": "end", "cycle": c, "stroke": 2 * c + 1})
+        yield from _balanced(p, last_down, up, down, "measurement", c)
+        last_down = down
+        yield VerifyVented()
+        yield Checkpoint({"phase": "measure", "cycle": c + 1, **extra})
 
 
 def stored_segments(run, params_cls, segments_of) -> list[dict]:

@@ -28,7 +28,9 @@ class Protocol:
     * ``analyze(run)``: a finished run (:class:`runfile.Run`) -> JSON-able dict;
     * ``figure(run, analysis, path)``: draws the paper's figure for the run;
     * ``progress_steps(params, pump_ul_per_step, resume)``: measurement steps, for the bar;
-    * ``resumable``: whether ``--resume`` may continue it.
+    * ``resumable``: whether ``--resume`` may continue it;
+    * ``resume_state(run)``: (the state a crashed run's plan continues from, more options for
+      a simulated rig); default: the last checkpoint, nothing more.
     """
 
     name: str
@@ -41,6 +43,7 @@ class Protocol:
     figure: Callable[[Any, dict, str], None]
     progress_steps: Callable[[Any, float, dict | None], int] | None = None
     resumable: bool = True
+    resume_state: Callable[[Any], tuple[dict, dict]] | None = None
 
 
 def all_protocols() -> dict[str, Protocol]:

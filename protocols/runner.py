@@ -108,12 +108,14 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
             params = _stored_params(proto, params, run.parameters)
             _check_answers(proto, params, answers, resume_from=run.checkpoint)
             run = runfile.rebase(out)
-            checkpoint = run.checkpoint
+            checkpoint, sim_more = (proto.resume_state(run) if proto.resume_state
+                                    else (run.checkpoint, {}))
             t_last = max([0.0, *run.samples["t_s"][-1:], *[e["t_s"] for e in run.events[-1:]]])
             clock_start = float(t_last) + max(1.0, down_s)
             if config.simulated:
                 # the same physical actuator: it has been through every stroke on record
-                sim_options = {**(sim_options or {}), "history_ul": run.samples["volume_ul"]}
+                sim_options = {**(sim_options or {}), "history_ul": run.samples["volume_ul"],
+                               **sim_more}
         else:
             params.check()
             _check_answers(proto, params, answers, resume_from=None)
