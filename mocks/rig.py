@@ -163,9 +163,20 @@ MODEL_KEYS = ("viscous_kpa_s_per_ul", "drift_per_cycle", "mullins", "visco_kpa_m
 def actuator_from_spec(spec: str) -> tuple[ActuatorModel, dict]:
     """An actuator spec -> (the simulated actuator, its parsed keys for the run file)."""
     kw = parse_actuator_spec(spec)
+    return actuator_from_keys(kw), kw
+
+
+def actuator_from_keys(kw: dict) -> ActuatorModel:
+    """The simulated actuator of a spec's parsed keys (as a run file stores them, so a resume
+    continues with the same actuator); PhysicsError for keys that make none."""
+    if not isinstance(kw, dict):
+        raise PhysicsError("the run file's simulated actuator is not a table of keys")
     model = {k: kw[k] for k in MODEL_KEYS if k in kw}
     curve = {k: v for k, v in kw.items() if k not in MODEL_KEYS}
-    return ActuatorModel(synthetic_curve(**curve), **model), kw
+    try:
+        return ActuatorModel(synthetic_curve(**curve), **model)
+    except TypeError as e:
+        raise PhysicsError(f"the run file's simulated actuator: {e}") from None
 
 
 class SimRig:

@@ -182,18 +182,24 @@ def _recover(p: FatigueParams, i: int, pv_done: int, loaded: int, until: float |
         yield Checkpoint(state)
 
 
-def resume_state(run) -> tuple[dict, dict]:
+def resume_state(run) -> tuple[dict, dict, float | None]:
     """Where a crashed campaign goes on, and what its simulated actuator has been through.
 
-    The last checkpoint, except that a loading stage continues after the last cycle in the
-    cycles table (the unsealed ones a crash left are kept: they happened). Returns (state,
-    simulated-rig options: the loading stretches as (t_start, t_end, cycles))."""
+    The last checkpoint, except that loading continues after the last cycle in the cycles
+    table (the unsealed ones a crash left are kept: they happened). Returns (state, simulated
+    rig options: the loading stretches as (t_start, t_end, cycles), the clock time the last
+    logged cycle ended: the resumed clock starts after it)."""
     state = dict(run.checkpoint)
     cyc = run.cycles
     logged = int(cyc["cycle"][-1]) + 1 if cyc.size else 0
-    if state.get("phase") == "load":
-        state["loaded"] = max(int(state.get("loaded", 0)), logged)
-    return state, {"loading_history": loading_stretches(run)}
+    if logged > int(state.get("loaded", 0)):
+        # loading went on after the last seal. It starts only once a characterisation is
+        # complete, so a seal still in that characterisation ("measure", char i) means the
+        # loading toward the next one (char i + 1)
+        char = int(state.get("char", 0)) + (state.get("phase") == "measure")
+        state.update(phase="load", char=char, loaded=logged)
+    stretches = loading_stretches(run)
+    return state, {"loading_history": stretches}, (stretches[-1][1] if stretches else None)
 
 
 def loading_stretches(run) -> list[tuple[float, float, int]]:

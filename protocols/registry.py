@@ -30,7 +30,8 @@ class Protocol:
     * ``progress_steps(params, pump_ul_per_step, resume)``: measurement steps, for the bar;
     * ``resumable``: whether ``--resume`` may continue it;
     * ``resume_state(run)``: (the state a crashed run's plan continues from, more options for
-      a simulated rig); default: the last checkpoint, nothing more.
+      a simulated rig, the latest clock time the run's record reaches beyond its samples and
+      events, or None); default: the last checkpoint, nothing more.
     """
 
     name: str
@@ -43,7 +44,7 @@ class Protocol:
     figure: Callable[[Any, dict, str], None]
     progress_steps: Callable[[Any, float, dict | None], int] | None = None
     resumable: bool = True
-    resume_state: Callable[[Any], tuple[dict, dict]] | None = None
+    resume_state: Callable[[Any], tuple[dict, dict, float | None]] | None = None
 
 
 def all_protocols() -> dict[str, Protocol]:

@@ -108,14 +108,19 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
             params = _stored_params(proto, params, run.parameters)
             _check_answers(proto, params, answers, resume_from=run.checkpoint)
             run = runfile.rebase(out)
-            checkpoint, sim_more = (proto.resume_state(run) if proto.resume_state
-                                    else (run.checkpoint, {}))
-            t_last = max([0.0, *run.samples["t_s"][-1:], *[e["t_s"] for e in run.events[-1:]]])
+            checkpoint, sim_more, t_more = (proto.resume_state(run) if proto.resume_state
+                                            else (run.checkpoint, {}, None))
+            t_last = max([0.0, *run.samples["t_s"][-1:], *[e["t_s"] for e in run.events[-1:]],
+                          *([t_more] if t_more is not None else [])])
             clock_start = float(t_last) + max(1.0, down_s)
             if config.simulated:
-                # the same physical actuator: it has been through every stroke on record
+                # the same physical actuator: the one the run began with, and it has been
+                # through every stroke on record
                 sim_options = {**(sim_options or {}), "history_ul": run.samples["volume_ul"],
                                **sim_more}
+                stored = _stored_actuator(run)
+                if stored is not None:
+                    sim_options["actuator"] = stored
         else:
             params.check()
             _check_answers(proto, params, answers, resume_from=None)
@@ -157,6 +162,20 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
         return RunOutcome(out, status, result)
     finally:
         lock.release()
+
+
+def _stored_actuator(run):
+    """The simulated actuator a run file says it began with, or None."""
+    import json
+
+    from ..mocks.rig import actuator_from_keys
+
+    try:
+        meta = json.loads(run.attrs.get("actuator", "{}"))
+    except ValueError:
+        return None
+    kw = meta.get("simulated") if isinstance(meta, dict) else None
+    return None if kw is None else actuator_from_keys(kw)
 
 
 def _stored_params(proto, given, stored: dict):

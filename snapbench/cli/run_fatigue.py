@@ -46,9 +46,12 @@ def show_fatigue(res: dict | None, as_json: bool, path) -> None:
                                     f"{s[0] * 1e4:+.4f} ± {s[1] * 1e4:.4f} kPa per 10,000 cycles"))
     lo = res["loading"]
     if lo["cycles_logged"]:
-        click.echo(f"loading: plateaus {lo['high_kpa']['mean']:.2f} / {lo['low_kpa']['mean']:.2f}"
-                   f" kPa, rise {lo['rise_s']['mean']:.3f} s, fall {lo['fall_s']['mean']:.3f} s "
-                   f"(10-90 %), {lo['missed_plateau']} cycles missed a plateau")
+        def mean(key, digits):
+            return "n/a" if lo[key] is None else f"{lo[key]['mean']:.{digits}f}"
+
+        click.echo(f"loading: plateaus {mean('high_kpa', 2)} / {mean('low_kpa', 2)} kPa, rise "
+                   f"{mean('rise_s', 3)} s, fall {mean('fall_s', 3)} s (10-90 %), "
+                   f"{lo['missed_plateau']} cycles missed a plateau")
     show_files(path)
 
 
@@ -112,6 +115,9 @@ def run_fatigue_cmd(loading_cycles, schedule_text, recovery_text, high_kpa, low_
     user_actuator = common.get("sim_actuator")
 
     def params(cfg):
+        if high_kpa > cfg.valve.max_kpa:
+            raise ValueError(f"--high {high_kpa:g} kPa is above the valve's ceiling "
+                             f"{cfg.valve.max_kpa:g} kPa (valve.max_kpa in the rig config)")
         return FatigueParams(volume_ul=volume_ul, rate_ul_s=rate_ul_s, cycles=pv_cycles,
                              loading_cycles=loading_cycles, low_kpa=low_kpa, high_kpa=high_kpa,
                              rise_s=flank_s, fall_s=flank_s, hold_high_s=hold_s,
