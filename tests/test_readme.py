@@ -23,6 +23,8 @@ SMALL = {
     "design grid": ["--n-max", "6"],
     "run sweep": ["--cycles", "1", "--volume", "600"],
     "run load": ["--cycles", "1", "--volume", "600"],
+    "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
+                          "--pv-cycles", "1", "--volume", "600"],
 }
 EXIT = {  # what the README says these end with
     "--sim-fault leak=0.05": 1,
