@@ -185,3 +185,39 @@ def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
     a2.set_title("PV curves, first and last characterisation", fontsize=9)
     a2.legend(fontsize=8)
     _save(fig, path)
+
+
+def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str) -> None:
+    """Fig. 4F: the supply pressure against time, each actuator's thresholds as lines, every
+    snap marked where its key closed (▲) or opened (▽), the notes played above."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(12, 4.4), constrained_layout=True)
+    t = np.asarray(t_s, float)
+    t0 = t[0] if t.size else 0.0
+    ax.plot(t - t0, p_kpa, color="k", lw=0.8, label="supply pressure")
+    th = analysis.get("thresholds") or {}
+    cmap = plt.get_cmap("tab10")
+    names = sorted(th, key=lambda n: th[n]["p_max_kpa"])
+    color = {n: cmap(i % 10) for i, n in enumerate(names)}
+    for n in names:
+        ax.axhline(th[n]["p_max_kpa"], color=color[n], ls="--", lw=0.8)
+        ax.axhline(th[n]["p_min_kpa"], color=color[n], ls=":", lw=0.8)
+        ax.text(1.002, th[n]["p_max_kpa"], f"{n} ▲", color=color[n], fontsize=7,
+                transform=ax.get_yaxis_transform(), va="center")
+    top = max([th[n]["p_max_kpa"] for n in names] + [float(np.max(p_kpa)) if t.size else 1.0])
+    for k in keys:
+        x = k["t_s"] - t0
+        c = color.get(k["note"], "tab:gray")
+        if k["edge"] == "press":
+            ax.plot(x, top * 1.04, "^", color=c, ms=5)
+            ax.text(x, top * 1.08, k["note"], color=c, fontsize=6, ha="center", rotation=90)
+        else:
+            ax.plot(x, top * 1.0, "v", color=c, ms=3, alpha=0.6)
+    ok = "all correct" if analysis.get("correct") else (
+        f"wrong from note {analysis.get('first_wrong_note', 0) + 1}")
+    ax.set_title(f"{len(analysis.get('played', []))} of {len(analysis.get('intended', []))} "
+                 f"notes played, {ok}; step {analysis.get('step_s')} s", fontsize=9)
+    ax.set_ylim(-1, top * 1.18)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("supply pressure (kPa)")
+    _save(fig, path)

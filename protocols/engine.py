@@ -95,6 +95,19 @@ class VerifyVented:
 
 
 @dataclass
+class Play:
+    """A pressure signal on the valve's shared line (S7.4): each of ``levels_kpa`` held for
+    ``step_s``, the supply pressure streamed at ``log_rate_hz`` (mains-period means to the
+    samples as phase 2, ``cycle`` = the step) and the key contacts polled every ``poll_s``
+    (each press and release an event). Ends vented."""
+
+    levels_kpa: tuple
+    step_s: float
+    log_rate_hz: float = 250.0
+    poll_s: float = 0.005
+
+
+@dataclass
 class Now:
     """Returns the rig clock's time (s): a plan that waits until a moment asks for it."""
 
@@ -330,6 +343,8 @@ class Engine:
             return self._load(msg)
         if isinstance(msg, Now):
             return rig.clock.now()
+        if isinstance(msg, Play):
+            return self._play(msg)
         if isinstance(msg, Draw):
             rig.pump.draw(msg.volume_ul, msg.rate_ul_s)
             self.emit({"type": "draw", "t_s": now(), "volume_ul": msg.volume_ul})
@@ -414,6 +429,49 @@ class Engine:
                         log_rate_hz=msg.log_rate_hz, block_periods=msg.block_cycles)
         self.emit({"type": "loaded", "t_s": rig.clock.now(), "cycles": done[0]})
         return done[0]
+
+    def _play(self, msg: Play) -> int:
+        rig = self.rig
+        clock = rig.clock
+        tc = rig.config.transducer
+        group = int(round(msg.log_rate_hz / tc.mains_hz))
+        presses = 0
+        with rig.guarded():
+            rig.keys.poll()  # what was pressed before the signal is not part of it
+            rig.transducer.set_rate(msg.log_rate_hz)
+            try:
+                rest_t, rest_p = np.empty(0), np.empty(0)
+                for k, level in enumerate(msg.levels_kpa):
+                    self._check_abort()
+                    rig.valve.set_kpa(float(level))
+                    t0 = clock.now()
+                    self.emit({"type": "step", "t_s": t0, "step": k, "kpa": float(level)})
+                    end = t0 + msg.step_s
+                    while clock.now() < end - 1e-9:
+                        t, p = rig.transducer.read_span(min(end, clock.now() + msg.poll_s))
+                        if t.size == 0:
+                            clock.sleep(min(msg.poll_s, end - clock.now()))
+                        for e in rig.keys.poll():
+                            presses += e.kind == "press"
+                            self.emit({"type": "key", "t_s": e.t, "note": e.note,
+                                       "edge": e.kind, "step": k})
+                        t = np.concatenate([rest_t, t])
+                        p = np.concatenate([rest_p, p])
+                        m = (t.size // group) * group
+                        rest_t, rest_p = t[m:], p[m:]
+                        if m and self.writer is not None:
+                            pg = p[:m].reshape(-1, group)
+                            n = m // group
+                            self.writer.append({
+                                "t_s": t[:m].reshape(-1, group).mean(axis=1),
+                                "volume_ul": np.full(n, np.nan), "p_kpa": pg.mean(axis=1),
+                                "p_std_kpa": pg.std(axis=1), "count": np.full(n, group),
+                                "cycle": np.full(n, k), "stroke": np.full(n, -1),
+                                "direction": np.zeros(n), "phase": np.full(n, 2)})
+            finally:
+                rig.valve.vent()
+                rig.transducer.set_rate(tc.sample_rate_hz)
+        return presses
 
     def _trace(self, rows, t, p, p_std, count: int, msg: Load, *, failed: bool) -> None:
         """The decimated raw record: the means of the cycles that are kept in full."""

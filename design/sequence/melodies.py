@@ -152,3 +152,40 @@ def write_midi(path: str | Path, notes: list[str], *, beat_ticks: int = 480, gap
         track.append(mido.Message("note_on", note=n, velocity=64, time=gap))
         track.append(mido.Message("note_off", note=n, velocity=0, time=beat_ticks - gap))
     mid.save(path)
+
+
+def write_performance(path: str | Path, keys: list[dict], *, tempo_us: int = 500_000,
+                      beat_ticks: int = 480) -> int:
+    """A recorded performance as a MIDI file to listen to: each key press a note on, its
+    release the note off, at the times recorded (``keys``: {"t_s", "note", "edge"} in time
+    order; ``edge`` "press" or "release"). Returns the notes written."""
+    import mido
+
+    mid = mido.MidiFile(ticks_per_beat=beat_ticks)
+    track = mido.MidiTrack()
+    mid.tracks.append(track)
+    track.append(mido.MetaMessage("set_tempo", tempo=tempo_us, time=0))
+    events = sorted((k for k in keys if midi_number(k["note"]) is not None),
+                    key=lambda k: k["t_s"])
+    t0 = events[0]["t_s"] if events else 0.0
+    tick = 0
+    down: set = set()
+    written = 0
+    for k in events:
+        at = int(round(mido.second2tick(k["t_s"] - t0, beat_ticks, tempo_us)))
+        n = midi_number(k["note"])
+        if k["edge"] == "press":
+            track.append(mido.Message("note_on", note=n, velocity=80, time=max(0, at - tick)))
+            down.add(n)
+            written += 1
+        elif n in down:
+            track.append(mido.Message("note_off", note=n, velocity=0, time=max(0, at - tick)))
+            down.discard(n)
+        else:
+            continue
+        tick = max(tick, at)
+    for n in sorted(down):  # still sounding at the end: let them ring one beat
+        track.append(mido.Message("note_off", note=n, velocity=0, time=beat_ticks))
+        beat_ticks = 0
+    mid.save(path)
+    return written

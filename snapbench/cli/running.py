@@ -37,8 +37,12 @@ FAULT_HELP = ("Simulated fault to rehearse, NAME[=VALUE][@TIME] (repeatable): di
                "preconditions until ~380 s and measures until ~540 s (docs/instruments.md).")
 
 
-def run_options(fn):
-    """The options of every protocol command (rig, simulated rig, run file, answers)."""
+def run_options(fn=None, *, notes_option: str = "--notes"):
+    """The options of every protocol command (rig, simulated rig, run file, answers).
+    ``notes_option``: the name of the operator-notes option (the piano's --notes is its
+    melody)."""
+    if fn is None:
+        return lambda f: run_options(f, notes_option=notes_option)
     opts = [
         click.option("--rig", "rig_file", default="sim", show_default=True,
                      help="Rig config TOML, or 'sim' for the built-in simulated rig."),
@@ -52,7 +56,8 @@ def run_options(fn):
         click.option("--yes", is_flag=True, help="Confirm every operator prompt."),
         click.option("--answers", "answers_file", type=click.Path(dir_okay=False),
                      help="Scripted prompt answers (JSON or TOML: key = true)."),
-        click.option("--notes", default="", help="Operator notes stored in the run file."),
+        click.option(notes_option, "notes", default="",
+                     help="Operator notes stored in the run file."),
         click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON."),
         click.option("--overwrite", is_flag=True, help="Replace an existing run file."),
     ]

@@ -1,0 +1,267 @@
+"""`snapbench run piano`: a melody on the piano demonstrator (S7.4, S8, Fig. 4)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .common import EXIT_NO_SOLUTION, SHOW, BadInput, run, show_files
+from .running import execute, run_options
+
+# the simulated piano: thresholds (p_max, p_min, kPa) in the Table S5 orderings (s_max G4 A4 D4
+# B4 C5 D5, s_min D4 G4 A4 B4 C5 D5), 1.8 kPa or more apart, inside the valve's 0-60 kPa. The
+# p_max are `design actuators --melody ode-to-joy`'s in PDMS; its p_min are lifted, since that
+# design's D4 (p_min 0.00 kPa) could only be reset with a vacuum (the valve makes 0-60 kPa)
+SIM_PIANO = "G4=9.0/3.6 A4=12.0/5.6 D4=16.8/1.5 B4=20.8/7.6 C5=29.2/9.6 D5=32.6/11.6"
+PV_VOLUME_UL = 600.0  # the piano's stiffer actuators stay below the 60 kPa ceiling
+
+
+def parse_piano(spec: str) -> dict[str, tuple[float, float]]:
+    """``"G4=9.0/3.6 A4=12/5.6"`` -> {note: (p_max, p_min)} in kPa."""
+    import re
+
+    out = {}
+    for tok in spec.replace(",", " ").split():
+        m = re.fullmatch(r"([A-Ga-g][#b]?-?\d+)=([0-9.]+)/(-?[0-9.]+)(?:kPa)?", tok)
+        if not m:
+            raise BadInput(f"--sim-piano item {tok!r}: expected NOTE=PMAX/PMIN in kPa, e.g. "
+                           "G4=9.0/3.6")
+        pmax, pmin = float(m.group(2)), float(m.group(3))
+        if not pmax > pmin:
+            raise BadInput(f"--sim-piano {tok!r}: p_max must exceed p_min")
+        out[m.group(1)] = (pmax, pmin)
+    if not out:
+        raise BadInput("--sim-piano is empty")
+    return out
+
+
+def _melody(melody, notes_text, midi):
+    from ..design.sequence.melodies import builtin, parse_notes, read_midi
+
+    given = [x for x in (melody, notes_text, midi) if x]
+    if len(given) != 1:
+        raise BadInput("give the melody once: --melody NAME, --notes \"B4 B4 C5 ...\" or "
+                       "--midi FILE.mid")
+    if melody:
+        return builtin(melody)
+    if notes_text:
+        return parse_notes(notes_text)
+    return read_midi(midi)
+
+
+def _thresholds_file(path: str) -> dict:
+    from ..errors import read_text
+
+    try:
+        data = json.loads(read_text(path, "thresholds (JSON)", limit=1 << 20))
+    except ValueError as e:
+        raise BadInput(f"--thresholds {path}: not JSON ({e})") from None
+    if not isinstance(data, dict) or not data:
+        raise BadInput(f"--thresholds {path}: expected {{\"G4\": {{\"p_max_kpa\": 9.0, "
+                       "\"p_min_kpa\": 3.6}, ...}")
+    out = {}
+    for note, v in data.items():
+        try:
+            row = {k: float(v[k]) for k in ("p_max_kpa", "p_min_kpa")}
+            for k in ("p_max_std_kpa", "p_min_std_kpa"):
+                row[k] = float(v.get(k, 0.0))
+        except (TypeError, KeyError, ValueError):
+            raise BadInput(f"--thresholds {path}: {note!r} needs numbers p_max_kpa and "
+                           "p_min_kpa (and optionally p_max_std_kpa, p_min_std_kpa)") from None
+        if not all(abs(x) < 1e4 for x in row.values()):
+            raise BadInput(f"--thresholds {path}: {note!r} has impossible pressures")
+        out[str(note)] = {**row, "source": str(path)}
+    return out
+
+
+def _thresholds_of_runs(items) -> dict:
+    from ..protocols.runner import analyze_run
+
+    out = {}
+    for item in items:
+        note, sep, path = item.partition("=")
+        if not sep or not note or not path:
+            raise BadInput(f"--pv {item!r}: expected NOTE=RUN.h5")
+        res = analyze_run(path)
+        out[note] = _row(res, path)
+    return out
+
+
+def _row(res: dict, source) -> dict:
+    return {"p_max_kpa": res["p_max_kpa"], "p_min_kpa": res["p_min_kpa"],
+            "p_max_std_kpa": res.get("p_max_std_kpa") or 0.0,
+            "p_min_std_kpa": res.get("p_min_std_kpa") or 0.0, "source": str(source)}
+
+
+def _characterise_sim(cfg, piano: dict, out: str, cycles: int, yes: bool, overwrite: bool):
+    """PV-characterise every simulated piano actuator (one run file each, beside ``out``);
+    (thresholds, the conditioned actuators for the line)."""
+    import os
+
+    from ..mocks.physics import ActuatorModel, synthetic_curve
+    from ..protocols import registry
+    from ..protocols.engine import Answers
+    from ..protocols.pv import PVParams
+    from ..protocols.runner import run_protocol
+
+    stem = Path(out).with_suffix("")
+    paths = {n: Path(f"{stem}.{n}.pv.h5") for n in piano}
+    for p in paths.values():
+        if p.exists() and not overwrite:
+            raise BadInput(f"{p} exists (an earlier characterisation): --overwrite replaces it")
+    th, line = {}, {}
+    for note, (pmax, pmin) in piano.items():
+        act = ActuatorModel(synthetic_curve(pmax, pmin), name=note)
+        if os.path.exists(paths[note]):
+            os.unlink(paths[note])
+        click.echo(f"characterising {note} (PV, {cycles} cycles) -> {paths[note]}", err=True)
+        res = run_protocol(registry.get("pv"), paths[note], cfg,
+                           PVParams(volume_ul=PV_VOLUME_UL, cycles=cycles),
+                           answers=Answers(yes=yes, ask=input),
+                           sim_options={"actuator": act},
+                           actuator_meta={"id": f"sim piano {note}",
+                                          "simulated": {"p_max": pmax, "p_min": pmin}},
+                           progress=False).analysis
+        th[note] = _row(res, paths[note])
+        line[note] = act  # the same actuator, conditioned by its characterisation
+    return th, line
+
+
+def show_piano(res: dict | None, as_json: bool, path) -> None:
+    if res is None:
+        click.echo(f"run ended without analysis: {path}")
+        return
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+    n = len(res["intended"])
+    verdict = ("every note correct" if res["correct"] else
+               f"differs from note {(res['first_wrong_note'] or 0) + 1}")
+    click.echo(f"{len(res['played'])} of {n} notes played, {verdict}")
+    click.echo(f"s_max {' < '.join(res['s_max'])}; s_min {' < '.join(res['s_min'])}; "
+               f"{res['steps']} steps of {res['step_s']:g} s")
+    ioi = res["inter_onset_s"]
+    if ioi:
+        click.echo(f"inter-onset {min(ioi):.3f} to {max(ioi):.3f} s; the slowest snap came "
+                   f"{res['min_interval_s']:.3f} s after its step (the shortest step)")
+    show_files(path)
+
+
+@run.command("piano", short_help="Play a melody on the piano demonstrator (S7.4, S8, Fig. 4).")
+@run_options(notes_option="--operator-notes")
+@click.option("--melody", default=None, help="A built-in melody (ode-to-joy).")
+@click.option("--notes", "notes_text", default=None,
+              help='The melody as notes, e.g. "B4 B4 C5 D5".')
+@click.option("--midi", default=None, type=click.Path(dir_okay=False),
+              help="A monophonic MIDI file.")
+@click.option("--thresholds", "thresholds_file", default=None, type=click.Path(dir_okay=False),
+              help="Measured thresholds per note (JSON: note -> p_max_kpa, p_min_kpa, "
+                   "p_max_std_kpa, p_min_std_kpa).")
+@click.option("--pv", "pv_runs", multiple=True, metavar="NOTE=RUN.h5",
+              help="A note's thresholds from its PV run file (repeatable).")
+@click.option("--step", "step_s", default=0.25, show_default=True,
+              type=click.FloatRange(0.02, 60), help="Time each signal step is held, s.")
+@click.option("--gap", "gap_kpa", default=1.8, show_default=True,
+              type=click.FloatRange(min=0, min_open=True),
+              help="Least separation of two thresholds of one kind, kPa (S8: 1.8).")
+@click.option("--sim-piano", "sim_piano", default=SIM_PIANO, show_default=True,
+              help="Simulated piano: NOTE=PMAX/PMIN in kPa per actuator (sim rig only).")
+@click.option("--pv-cycles", default=3, show_default=True, type=click.IntRange(1, 100),
+              help="PV cycles characterising each simulated actuator first.")
+def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, gap_kpa,
+                  sim_piano, pv_cycles, **common):
+    """Play a melody (S7.4, S8): thresholds from --thresholds or --pv runs (on the simulated
+    rig, each actuator is first characterised by the PV protocol, one run file each beside
+    --out); the measured orderings must play the melody and every level must sit between the
+    thresholds with margins max(gap/2, 3 sigma) inside the valve's range, or the performance
+    is refused (exit 1) before the valve moves. Then the valve plays the signal on the shared
+    line while the supply pressure and the key contacts are recorded.
+
+    Prints the notes played against the melody, the inter-onset intervals and the shortest
+    step the valve allows; writes RUN.mid (the performance, to listen to); `snapbench figure`
+    draws Fig. 4F.
+
+    Exit status: 0 every note right, 1 refused, stopped, or a note wrong, 2 bad input.
+    """
+    from ..design.performance import Measured, Refused, plan_performance
+    from ..instruments.config import load
+    from ..protocols.piano import PianoParams
+
+    notes = _melody(melody, notes_text, midi)
+    if common.get("resume_file"):
+        raise BadInput("a performance is not resumed: play it again with --out")
+    out = common.get("out")
+    if not out:
+        raise BadInput("give --out RUN.h5")
+    import os
+
+    if os.path.exists(out) and not common["overwrite"]:
+        raise BadInput(f"{out} exists: choose another name or pass --overwrite")
+    cfg = load(common["rig_file"])
+    piano = parse_piano(sim_piano)
+    line = None
+    if thresholds_file:
+        th = _thresholds_file(thresholds_file)
+    elif pv_runs:
+        th = _thresholds_of_runs(pv_runs)
+    elif cfg.simulated:
+        from .common import writable_file
+
+        writable_file(out, "--out", (".h5", ".hdf5"))
+        th, line = _characterise_sim(cfg, piano, out, pv_cycles, common["yes"],
+                                     common["overwrite"])
+    else:
+        raise BadInput("the actuators' thresholds are needed: --thresholds FILE.json or "
+                       "--pv NOTE=RUN.h5 for each")
+    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
+                            r["p_min_std_kpa"]) for n, r in th.items()}
+    try:
+        sig, levels, s_max, s_min = plan_performance(notes, measured, gap_kpa=gap_kpa,
+                                                     high_kpa=cfg.valve.max_kpa)
+    except Refused as e:
+        click.echo(f"refused: {e}; the valve has not moved", err=True)
+        sys.exit(EXIT_NO_SOLUTION)
+    steps = [list(s) for s in list(sig.preparation) + list(sig.performance)]
+
+    def params(cfg):
+        return PianoParams(notes=tuple(notes), thresholds=th, steps=tuple(steps),
+                           levels_kpa=tuple(levels), preparation_steps=len(sig.preparation),
+                           preparation_notes=tuple(sig.preparation_notes), s_max=tuple(s_max),
+                           s_min=tuple(s_min), step_s=step_s, gap_kpa=gap_kpa)
+
+    def with_line(cfg, options, meta):
+        if line is None:
+            raise BadInput("a simulated performance needs the simulated piano: leave out "
+                           "--thresholds and --pv on the simulated rig")
+        return {**options, "line_actuators": line}, {**meta, "piano": piano}
+
+    result = {}
+
+    def show(res, as_json, path):
+        result["res"] = res
+        show_piano(res, as_json, path)
+        if res is not None:
+            _export_midi(path)
+
+    execute("piano", params, show, sim_extra=with_line, **common)
+    res = result.get("res")
+    if res is not None and not res["correct"]:
+        click.echo(f"the performance differs from the melody from note "
+                   f"{(res['first_wrong_note'] or 0) + 1}", err=True)
+        sys.exit(EXIT_NO_SOLUTION)
+
+
+def _export_midi(path) -> None:
+    from ..design.sequence.melodies import write_performance
+    from ..protocols import runfile
+    from ..protocols.piano import key_events
+
+    mid = Path(path).with_suffix(".mid")
+    n = write_performance(mid, key_events(runfile.read(path)))
+    click.echo(f"MIDI: {mid} ({n} notes)")
+
+
+SHOW["piano"] = show_piano
