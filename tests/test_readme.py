@@ -23,6 +23,7 @@ SMALL = {
     "design grid": ["--n-max", "6"],
     "run sweep": ["--cycles", "1", "--volume", "600"],
     "run load": ["--cycles", "1", "--volume", "600"],
+    "run piano": ["--pv-cycles", "1"],
     "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
                           "--pv-cycles", "1", "--volume", "600"],
 }
