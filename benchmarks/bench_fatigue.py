@@ -21,7 +21,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 from snapbench.analysis.fatigue import Trapezoid
 from snapbench.instruments.config import builtin_sim

@@ -128,6 +128,21 @@ class LeverConfig:
 
 
 @dataclass(frozen=True)
+class StopcockConfig:
+    """The T-bore stopcock between the actuator's loading branch (the valve) and its
+    measurement branch (the syringe pump) of a fatigue campaign (S3.4, Fig. S5 (7)).
+
+    ``motor_pin``: an Arduino digital output driving a motorised valve in its place (None:
+    the operator turns it at a prompt); ``loading_level``: the output level (0 or 1) that
+    selects the loading branch; ``turn_s``: how long the valve takes to turn.
+    """
+
+    motor_pin: int | None = None
+    loading_level: int = 1
+    turn_s: float = 2.0
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """The simulated rig's own settings (used only where ``arduino.port = "sim"``).
 
@@ -152,6 +167,7 @@ class RigConfig:
     keys: KeysConfig = KeysConfig()
     daq: DaqConfig = DaqConfig()
     lever: LeverConfig = LeverConfig()
+    stopcock: StopcockConfig = StopcockConfig()
     sim: SimConfig = SimConfig()
     source: str = "built-in sim"
 
@@ -174,6 +190,7 @@ _SECTIONS = {
     "keys": KeysConfig,
     "daq": DaqConfig,
     "lever": LeverConfig,
+    "stopcock": StopcockConfig,
     "sim": SimConfig,
 }
 
@@ -252,6 +269,14 @@ def _check(cfg: RigConfig) -> None:
     positive("lever.weight_arm_mm", lv.weight_arm_mm)
     positive("lever.peg_arm_mm", lv.peg_arm_mm)
     positive("lever.g_m_s2", lv.g_m_s2)
+    sc = cfg.stopcock
+    pin("stopcock.motor_pin", sc.motor_pin, optional=True)
+    used = {p.step_pin, p.dir_pin, v.pin, *k.pins.values()}
+    if sc.motor_pin is not None and sc.motor_pin in used:
+        _fail("stopcock.motor_pin", sc.motor_pin, "a pin not used by the pump, valve or keys")
+    if sc.loading_level not in (0, 1):
+        _fail("stopcock.loading_level", sc.loading_level, "0 or 1")
+    positive("stopcock.turn_s", sc.turn_s)
     sim = cfg.sim
     if not all(isinstance(x, str) for x in sim.faults):
         _fail("sim.faults", sim.faults, 'a list of strings such as ["leak=0.05"]')

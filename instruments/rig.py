@@ -17,6 +17,7 @@ from .base import FirmataLink, InstrumentError
 from .clock import Clock, RealClock
 from .config import RigConfig
 from .keys import KeyContacts
+from .stopcock import MotorStopcock
 from .pump import SyringePump
 from .transducer import PressureTransducer
 from .valve import ProportionalValve
@@ -45,6 +46,7 @@ class Rig:
     valve: ProportionalValve
     keys: KeyContacts
     sim: object | None = None  # the SimRig behind a simulated bench
+    stopcock: MotorStopcock | None = None  # a motorised stopcock, if the config names one
     faults: list[InstrumentError] = field(default_factory=list)
     volume_origin_ul: float = 0.0  # pump position (as dispensed µL) where actuator volume is 0
 
@@ -235,11 +237,13 @@ def connect(config: RigConfig, clock: Clock, *, serial_port: str, daqmx, sim=Non
         pump = SyringePump(link, config.pump, clock)
         valve = ProportionalValve(config.valve, clock, link=link, daqmx=daqmx)
         keys = KeyContacts(link, config.keys, clock)
+        stopcock = (MotorStopcock(link, config.stopcock, clock)
+                    if config.stopcock.motor_pin is not None else None)
     except BaseException:
         transducer.close()
         link.close()
         raise
-    return Rig(config, clock, link, pump, transducer, valve, keys, sim=sim)
+    return Rig(config, clock, link, pump, transducer, valve, keys, sim=sim, stopcock=stopcock)
 
 
 def _transports(config: RigConfig, sim_options: dict | None, clock_start_s: float):

@@ -310,7 +310,11 @@ class SimArduino:
         elif k == fw.DIGITAL:
             mask = f.data[0]
             for bit in range(8):
-                st.digital_out[f.channel * 8 + bit] = (mask >> bit) & 1
+                pin, level = f.channel * 8 + bit, (mask >> bit) & 1
+                changed = st.digital_out.get(pin) != level
+                st.digital_out[pin] = level
+                if changed and st.pin_modes.get(pin) == 1 and hasattr(self.rig, "on_digital"):
+                    self.rig.on_digital(pin, level)
         elif k == fw.ANALOG:
             pin, value = f.channel, f.data[0]
             if st.pin_modes.get(pin) == 3:  # PWM: analogWrite clips to 8 bits

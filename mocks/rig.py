@@ -317,6 +317,12 @@ class SimRig:
             self.line.stick(at, self.faults.valve_stuck_kpa)
         return self.line.pressure_at(t)
 
+    def on_digital(self, pin: int, level: int) -> None:
+        """A digital output changed: the motorised stopcock, if it is on that pin."""
+        sc = self.config.stopcock
+        if sc.motor_pin is not None and pin == sc.motor_pin:
+            self.set_stopcock("valve" if level == sc.loading_level else "pump")
+
     def on_ao(self, channel: str, volts: float) -> None:
         v = self.config.valve
         if v.output == "daq" and channel == v.channel:

@@ -80,6 +80,7 @@ class Prompt:
     key: str
     text: str
     action: tuple | None = None
+    motor: str | None = None  # the branch a motorised stopcock takes instead of the operator
 
 
 @dataclass
@@ -364,6 +365,10 @@ class Engine:
         if isinstance(msg, MarkVolumeZero):
             rig.mark_volume_zero()
             return None
+        if isinstance(msg, Prompt) and msg.motor and rig.stopcock is not None:
+            rig.stopcock.turn(msg.motor)
+            self.emit({"type": "stopcock", "t_s": now(), "branch": msg.motor, "key": msg.key})
+            return True
         if isinstance(msg, Prompt):
             self.emit({"type": "prompt", "t_s": now(), "key": msg.key, "text": msg.text})
             answer = self.answers.answer(msg)

@@ -141,7 +141,8 @@ def fatigue_plan(p: FatigueParams, resume: dict | None = None):
         target = counts[i]
         if stage == "load":
             if loaded < target:
-                yield Prompt("to-loading", PROMPTS["to-loading"], action=("stopcock", "valve"))
+                yield Prompt("to-loading", PROMPTS["to-loading"], action=("stopcock", "valve"),
+                             motor="loading")
                 yield Note("campaign", {"stage": "loading", "from": loaded, "to": target})
             while loaded < target:
                 n = min(p.checkpoint_cycles, target - loaded)
@@ -154,7 +155,7 @@ def fatigue_plan(p: FatigueParams, resume: dict | None = None):
                 yield Checkpoint({"phase": "load", "char": i, "cycle": pv_done,
                                   "loaded": loaded})
             yield Prompt("to-measurement", PROMPTS["to-measurement"],
-                         action=("stopcock", "pump"))
+                         action=("stopcock", "pump"), motor="measurement")
             stage, until = "recover", None
         if stage == "recover":
             yield Note("campaign", {"stage": "recovery", "after": loaded,
@@ -287,4 +288,5 @@ def _figure(run, analysis: dict, path: str) -> None:
 PROTOCOL = Protocol(
     name="fatigue", title="fatigue campaign (S3.4, Fig. 2B)", params=FatigueParams,
     plan=fatigue_plan, prompt_keys=prompt_keys, prompts=PROMPTS, analyze=analyze_fatigue,
-    figure=_figure, progress_steps=None, resume_state=resume_state)
+    figure=_figure, progress_steps=None, resume_state=resume_state,
+    motor_prompts=("to-loading", "to-measurement"))

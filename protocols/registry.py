@@ -31,7 +31,9 @@ class Protocol:
     * ``resumable``: whether ``--resume`` may continue it;
     * ``resume_state(run)``: (the state a crashed run's plan continues from, more options for
       a simulated rig, the latest clock time the run's record reaches beyond its samples and
-      events, or None); default: the last checkpoint, nothing more.
+      events, or None); default: the last checkpoint, nothing more;
+    * ``motor_prompts``: the prompts nobody needs to answer where the rig config names a
+      motorised stopcock.
     """
 
     name: str
@@ -45,6 +47,7 @@ class Protocol:
     progress_steps: Callable[[Any, float, dict | None], int] | None = None
     resumable: bool = True
     resume_state: Callable[[Any], tuple[dict, dict, float | None]] | None = None
+    motor_prompts: tuple = ()  # prompts a motorised stopcock answers ([stopcock] motor_pin)
 
 
 def all_protocols() -> dict[str, Protocol]:

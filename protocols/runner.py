@@ -106,7 +106,7 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                 return RunOutcome(out, run.status, run.analysis, already_finished=True)
             down_s = max(0.0, time.time() - out.stat().st_mtime)
             params = _stored_params(proto, params, run.parameters)
-            _check_answers(proto, params, answers, resume_from=run.checkpoint)
+            _check_answers(proto, params, answers, resume_from=run.checkpoint, config=config)
             run = runfile.rebase(out)
             checkpoint, sim_more, t_more = (proto.resume_state(run) if proto.resume_state
                                             else (run.checkpoint, {}, None))
@@ -123,7 +123,7 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                     sim_options["actuator"] = stored
         else:
             params.check()
-            _check_answers(proto, params, answers, resume_from=None)
+            _check_answers(proto, params, answers, resume_from=None, config=config)
         rig = open_rig(config, sim_options=sim_options, clock_start_s=clock_start)
         try:
             if resume:
@@ -186,10 +186,14 @@ def _stored_params(proto, given, stored: dict):
     return params
 
 
-def _check_answers(proto, params, answers: Answers, resume_from: dict | None) -> None:
+def _check_answers(proto, params, answers: Answers, resume_from: dict | None,
+                   config: RigConfig) -> None:
     """Fail before the run, not at its third prompt: every prompt the plan will ask must have
-    an answer when nobody is at the keyboard."""
-    missing = answers.missing(proto.prompt_keys(params, resume_from))
+    an answer when nobody is at the keyboard (a motorised stopcock answers its own)."""
+    keys = proto.prompt_keys(params, resume_from)
+    if config.stopcock.motor_pin is not None:
+        keys = [k for k in keys if k not in proto.motor_prompts]
+    missing = answers.missing(keys)
     if missing:
         raise InputError(f"the run would stop at the prompt {missing[0]!r}: nobody can answer "
                          "it here; pass --yes, answer it in the --answers file, or run in a "

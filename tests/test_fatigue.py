@@ -275,3 +275,31 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     first_pv = next(e["t_s"] for e in r.events if e["kind"] == "segment"
                     and e["data"].get("loading_cycles") == 300)
     assert first_pv >= until - 1e-6
+
+
+def test_a_motorised_stopcock_turns_without_the_operator(tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[arduino]\nport = "sim"\n[valve]\noutput = "daq"\nfeedback_pin = 0\n'
+                   '[stopcock]\nmotor_pin = 12\n')
+    out = tmp_path / "m.h5"
+    # no --yes: the answer file covers the PV prompts only; the stopcock needs nobody
+    answers = tmp_path / "a.json"
+    answers.write_text(json.dumps({k: True for k in ("assemble", "degas", "reservoir",
+                                                      "close-reservoir")}))
+    p = run("run", "fatigue", "--rig", str(rig), "--cycles", "20", "--schedule", "10",
+            "--recovery", "1min", "--pv-cycles", "1", "--volume", "600", "--out", str(out),
+            "--answers", str(answers), "--json")
+    assert p.returncode == 0, p.stderr
+    r = runfile.read(out)
+    turns = [e["data"]["branch"] for e in r.events if e["kind"] == "stopcock"]
+    assert turns == ["loading", "measurement"] * 2
+    assert not [e for e in r.events if e["kind"] == "prompt"
+                and e["data"]["key"] in ("to-loading", "to-measurement")]
+    assert json.loads(p.stdout)["cycles_completed"] == 20
+
+
+def test_a_valve_on_pwm_cannot_time_the_loading(tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[arduino]\nport = "sim"\n[valve]\noutput = "pwm"\n')
+    p = run("run", "fatigue", "--rig", str(rig), "--out", str(tmp_path / "x.h5"), "--yes")
+    assert p.returncode == 2 and 'valve.output = "daq"' in p.stderr

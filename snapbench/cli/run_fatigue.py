@@ -115,6 +115,10 @@ def run_fatigue_cmd(loading_cycles, schedule_text, recovery_text, high_kpa, low_
     user_actuator = common.get("sim_actuator")
 
     def params(cfg):
+        if cfg.valve.output != "daq":
+            raise ValueError('the loading trapezoid is timed by a DAQ analog output: set '
+                             'valve.output = "daq" and valve.channel in the rig config (over '
+                             "Firmata PWM the host would have to time every step)")
         if high_kpa > cfg.valve.max_kpa:
             raise ValueError(f"--high {high_kpa:g} kPa is above the valve's ceiling "
                              f"{cfg.valve.max_kpa:g} kPa (valve.max_kpa in the rig config)")
