@@ -25,7 +25,7 @@ from ..analysis.thresholds import AnalysisError
 from .engine import Checkpoint, Load, Note, Now, Prompt, VerifyVented, Wait
 from .pv import PROMPTS as PV_PROMPTS, PVParams, Segment, _prime, measure, precondition, \
     prompt_keys as pv_prompt_keys
-from .registry import Protocol
+from .registry import Protocol, stored_params
 
 LADDER = (1, 10, 100, 1000, 5000, 10_000, 20_000, 30_000, 40_000)  # the paper's counts
 PROMPTS = {
@@ -220,14 +220,7 @@ def loading_stretches(run) -> list[tuple[float, float, int]]:
 
 
 def _params(run) -> FatigueParams:
-    stored = {k: v for k, v in run.parameters.items() if k in FatigueParams.__dataclass_fields__}
-    try:
-        p = FatigueParams(**stored)
-        p.check()
-    except (TypeError, ValueError) as e:
-        raise AnalysisError(f"the run's parameters do not describe a valid campaign ({e})") \
-            from None
-    return p
+    return stored_params(run, FatigueParams, "a valid campaign")
 
 
 def _stopped(run) -> str | None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..analysis.thresholds import AnalysisError
 from .engine import Note, Play, Prompt, VerifyVented, Zero
-from .registry import Protocol
+from .registry import Protocol, stored_params
 
 PROMPTS = {
     "line": "Connect the actuators and the transducer to the valve's supply line; keys on "
@@ -79,14 +79,7 @@ def piano_plan(p: PianoParams, resume: dict | None = None):
 
 
 def _params(run) -> PianoParams:
-    stored = {k: v for k, v in run.parameters.items() if k in PianoParams.__dataclass_fields__}
-    try:
-        p = PianoParams(**stored)
-        p.check()
-    except (TypeError, ValueError) as e:
-        raise AnalysisError(f"the run's parameters do not describe a performance ({e})") \
-            from None
-    return p
+    return stored_params(run, PianoParams, "a performance")
 
 
 def key_events(run) -> list[dict]:

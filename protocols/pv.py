@@ -23,7 +23,7 @@ from ..analysis.thresholds import AnalysisError, analyze
 from ..instruments.base import InstrumentError
 from .engine import (Checkpoint, Draw, MarkVolumeZero, Note, Prompt, Stroke, VerifyVented, Wait,
                      Zero, curve_change)
-from .registry import Protocol
+from .registry import Protocol, stored_params
 
 PROMPTS = {
     "assemble": "Close the clamping assembly under water and connect it to the water-filled "
@@ -225,12 +225,7 @@ def stored_segments(run, params_cls, segments_of) -> list[dict]:
     """The segments a run's plan measured, rebuilt from its stored parameters: ``segment``,
     ``first_cycle``, ``cycles`` and the label of each. AnalysisError for parameters that do
     not make a valid plan (a damaged or foreign file)."""
-    stored = {k: v for k, v in run.parameters.items() if k in params_cls.__dataclass_fields__}
-    try:
-        p = params_cls(**stored)
-        p.check()
-    except (TypeError, ValueError) as e:
-        raise AnalysisError(f"the run's parameters do not describe a valid plan ({e})") from None
+    p = stored_params(run, params_cls)
     out, c0 = [], 0
     for i, s in enumerate(segments_of(p)):
         out.append({"segment": i, "first_cycle": c0, "cycles": s.cycles, **s.label})

@@ -50,6 +50,20 @@ class Protocol:
     motor_prompts: tuple = ()  # prompts a motorised stopcock answers ([stopcock] motor_pin)
 
 
+def stored_params(run, params_cls, what: str = "a valid plan"):
+    """A run file's parameters as ``params_cls``, checked; AnalysisError for parameters that
+    do not make one (a damaged or foreign file)."""
+    from ..analysis.thresholds import AnalysisError
+
+    stored = {k: v for k, v in run.parameters.items() if k in params_cls.__dataclass_fields__}
+    try:
+        p = params_cls(**stored)
+        p.check()
+    except (TypeError, ValueError) as e:
+        raise AnalysisError(f"the run's parameters do not describe {what} ({e})") from None
+    return p
+
+
 def all_protocols() -> dict[str, Protocol]:
     """Every protocol module's PROTOCOL, by name."""
     from . import __path__ as folder

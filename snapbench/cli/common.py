@@ -152,6 +152,17 @@ def num(x, nd: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{nd}f}"
 
 
+def shown_plainly(res: dict | None, as_json: bool, path) -> bool:
+    """A report's first decision: no analysis (said so) or JSON (printed); True when done."""
+    if res is None:
+        click.echo(f"run ended without analysis: {path}")
+        return True
+    if as_json:
+        click.echo(json.dumps(res))
+        return True
+    return False
+
+
 def show_files(path) -> None:
     """The last lines of a run's report: where it is and how to draw it."""
     click.echo(f"run file: {path}")

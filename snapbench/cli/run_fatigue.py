@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import re
 
 import click
 
-from .common import SHOW, BadInput, num as f, parse_list, run, show_files
+from .common import SHOW, shown_plainly, BadInput, num as f, parse_list, run, show_files
 from .running import execute, run_options
 
 # the simulated actuator of a campaign, unless told otherwise: the paper's viscoelastic shift
@@ -28,11 +27,7 @@ def parse_duration(text: str, option: str) -> float:
 
 
 def show_fatigue(res: dict | None, as_json: bool, path) -> None:
-    if res is None:
-        click.echo(f"run ended without analysis: {path}")
-        return
-    if as_json:
-        click.echo(json.dumps(res))
+    if shown_plainly(res, as_json, path):
         return
     click.echo(f"{res['cycles_completed']:,} of {res['cycles_planned']:,} loading cycles"
                + (f"; stopped: {res['stopped']}" if res["stopped"] else ""))

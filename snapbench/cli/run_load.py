@@ -6,7 +6,7 @@ import json
 
 import click
 
-from .common import SHOW, BadInput, num as f, parse_list, run, show_files
+from .common import SHOW, shown_plainly, BadInput, num as f, parse_list, run, show_files
 from .running import execute, run_options
 
 MASS_UNITS = {"g": 1.0, "kg": 1000.0, "mg": 1e-3}
@@ -36,11 +36,7 @@ def parse_masses(text: str) -> tuple[float, ...]:
 
 
 def show_load(res: dict | None, as_json: bool, path) -> None:
-    if res is None:
-        click.echo(f"run ended without analysis: {path}")
-        return
-    if as_json:
-        click.echo(json.dumps(res))
+    if shown_plainly(res, as_json, path):
         return
 
     click.echo("mass g   F_y N   p_max kPa        p_min kPa")

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .common import EXIT_NO_SOLUTION, SHOW, BadInput, run, show_files
+from .common import shown_plainly, EXIT_NO_SOLUTION, SHOW, BadInput, run, show_files
 from .running import execute, run_options
 
 # the simulated piano: thresholds (p_max, p_min, kPa) in the Table S5 orderings (s_max G4 A4 D4
@@ -131,11 +131,7 @@ def _characterise_sim(cfg, piano: dict, out: str, cycles: int, yes: bool, overwr
 
 
 def show_piano(res: dict | None, as_json: bool, path) -> None:
-    if res is None:
-        click.echo(f"run ended without analysis: {path}")
-        return
-    if as_json:
-        click.echo(json.dumps(res))
+    if shown_plainly(res, as_json, path):
         return
     n = len(res["intended"])
     verdict = ("every note correct" if res["correct"] else

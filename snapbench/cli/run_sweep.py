@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import json
-
 import click
 
-from .common import SHOW, num as f, parse_list, run, show_files
+from .common import SHOW, shown_plainly, num as f, parse_list, run, show_files
 from .running import execute, run_options
 
 
 def show_sweep(res: dict | None, as_json: bool, path) -> None:
-    if res is None:
-        click.echo(f"run ended without analysis: {path}")
-        return
-    if as_json:
-        click.echo(json.dumps(res))
+    if shown_plainly(res, as_json, path):
         return
 
     click.echo("rate µL/s  p_max kPa        p_min kPa        ▶ µL    ◀ µL    noise kPa  time s")
