@@ -303,3 +303,19 @@ def test_a_valve_on_pwm_cannot_time_the_loading(tmp_path):
     rig.write_text('[arduino]\nport = "sim"\n[valve]\noutput = "pwm"\n')
     p = run("run", "fatigue", "--rig", str(rig), "--out", str(tmp_path / "x.h5"), "--yes")
     assert p.returncode == 2 and 'valve.output = "daq"' in p.stderr
+
+
+@pytest.mark.parametrize("fault, needle", [("daq-timeout@1000s", "DAQ read timed out"),
+                                           ("disconnect@1000s", "serial link")])
+def test_a_lost_instrument_stops_the_loading_and_keeps_its_cycles(tmp_path, fault, needle):
+    out = tmp_path / "lost.h5"
+    # the loading runs from 538 s: the fault falls some 46 cycles into it
+    p = run("run", "fatigue", "--rig", "sim", "--cycles", "600", "--schedule", "300", "--out",
+            str(out), "--yes", "--sim-fault", fault)
+    assert p.returncode == 1 and needle in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    r = runfile.read(out)
+    assert not r.damage and 30 <= r.cycles.size <= 50
+    assert np.array_equal(r.cycles["cycle"], np.arange(r.cycles.size))
+    res = json.loads(run("analyze", str(out), "--json").stdout)
+    assert res["cycles_completed"] == r.cycles.size and needle in res["stopped"]
