@@ -60,9 +60,7 @@ class Trapezoid:
         lo, hi = self.low_kpa, self.high_kpa
         rise = lo + (hi - lo) * np.clip(tt / max(self.rise_s, 1e-12), 0, 1)
         fall = hi - (hi - lo) * np.clip((tt - b) / max(self.fall_s, 1e-12), 0, 1)
-        out = np.where(tt < a, rise, np.where(tt < b, hi, np.where(tt < c, fall, lo)))
-        # the end of a period is the start of the next: low
-        return np.where(np.isclose(tt, 0.0, atol=1e-12) & (np.asarray(t) > 0), lo, out)
+        return np.where(tt < a, rise, np.where(tt < b, hi, np.where(tt < c, fall, lo)))
 
 
 def cycle_summaries(t_s, p_kpa, t0_s: float, first: int, n: int, shape: Trapezoid,

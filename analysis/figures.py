@@ -154,8 +154,8 @@ def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
     plt = _plt()
     fig = plt.figure(figsize=(11, 4.6), constrained_layout=True)
     grid = fig.add_gridspec(2, 2)
-    axes = {"p_max": fig.add_subplot(grid[0, 0]), "p_min": None}
-    axes["p_min"] = fig.add_subplot(grid[1, 0], sharex=axes["p_max"])
+    top = fig.add_subplot(grid[0, 0])
+    axes = {"p_max": top, "p_min": fig.add_subplot(grid[1, 0], sharex=top)}
     a2 = fig.add_subplot(grid[:, 1])
     chars = analysis["characterisations"]
     n = np.array([c["cycle"] for c in chars], float)

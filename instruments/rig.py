@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from . import firmata_codec as fc
 from .base import FirmataLink, InstrumentError
@@ -131,45 +130,34 @@ class Rig:
         return out
 
     def cyclic_load(self, period_kpa, rate_hz: float, periods: int, on_block, *,
-                    log_rate_hz: float = 250.0, block_periods: int = 10) -> None:
+                    log_rate_hz: float, block_periods: int = 10) -> None:
         """Play ``periods`` periods of a loading waveform (kPa per sample at ``rate_hz``) on
         the valve, timed by the DAQ output, while the transducer streams at ``log_rate_hz``.
 
         ``on_block(first, n, t0, t, p, p_std, count)`` gets every ``block_periods`` periods:
         the index of the block's first period (counting from 0 in this call), how many, the
         clock time period 0 began (s), and the mean time, mean and standard deviation of every
-        mains period of the block's samples (s, kPa, kPa; mains rejected, as for a pump step),
+        mains period of the block's samples (s, kPa, kPa: ``PressureTransducer.read_means``),
         ``count`` samples each. It may raise to stop the loading; the rig is then left
         safe (valve vented). The stream goes back to its configured rate afterwards.
         """
         tc = self.config.transducer
-        group = log_rate_hz / tc.mains_hz
-        if abs(group - round(group)) > 1e-9 or round(group) < 1:
-            raise ValueError(f"log rate {log_rate_hz:g} Hz must be a whole multiple of the "
-                             f"mains frequency {tc.mains_hz:g} Hz (mains rejection)")
-        group = int(round(group))
         period_s = len(period_kpa) / rate_hz
         with self.guarded():
             self.transducer.set_rate(log_rate_hz, buffer_s=max(10.0, 2 * block_periods * period_s))
             try:
+                count = self.transducer.per_period
                 t0 = self.clock.now()
                 t_end = self.valve.play(period_kpa, rate_hz, periods)
-                rest_t = np.empty(0)
-                rest_p = np.empty(0)
                 done = 0
                 while done < periods:
                     k = min(block_periods, periods - done)
                     if not self.link.alive():
                         raise InstrumentError("arduino", "the serial link was lost during the "
                                               "loading", "the USB cable and the board's power")
-                    t, p = self.transducer.read_span(t0 + (done + k) * period_s - 0.5 * self.transducer.dt)
-                    t = np.concatenate([rest_t, t])
-                    p = np.concatenate([rest_p, p])
-                    m = (t.size // group) * group
-                    rest_t, rest_p = t[m:], p[m:]
-                    pg = p[:m].reshape(-1, group)
-                    on_block(done, k, t0, t[:m].reshape(-1, group).mean(axis=1),
-                             pg.mean(axis=1), pg.std(axis=1), group)
+                    t, p, s = self.transducer.read_means(
+                        t0 + (done + k) * period_s - 0.5 * self.transducer.dt)
+                    on_block(done, k, t0, t, p, s, count)
                     done += k
                 self.valve.wait_played(timeout_s=max(10.0, t_end - self.clock.now() + 10.0))
             finally:

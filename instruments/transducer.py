@@ -23,6 +23,7 @@ from .clock import Clock
 from .config import TransducerConfig
 
 
+LOG_RATE_HZ = 250.0  # a pressure log: five samples a 50 Hz period, still exact mains rejection
 NO_DRIVER = ("NI-DAQmx from ni.com (the nidaqmx package needs it), or use the simulated rig: "
              "--rig sim")
 
@@ -92,6 +93,7 @@ class PressureTransducer:
         self.t0 = clock.now()
         self.buffer_s = 10.0
         self._buf = np.empty(int(cfg.sample_rate_hz))
+        self._carry = (np.empty(0), np.empty(0))
 
     # --- stream ------------------------------------------------------------------------------
 
@@ -178,6 +180,7 @@ class PressureTransducer:
         self._t.clear()
         self._v.clear()
         self._buf = np.empty(max(int(hz), 16))
+        self._carry = (np.empty(0), np.empty(0))
 
     def read_span(self, t_end: float, chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
         """Every sample from the first unread one up to ``t_end`` as (times s, kPa), read in
@@ -195,6 +198,29 @@ class PressureTransducer:
         if not ts:
             return np.empty(0), np.empty(0)
         return np.concatenate(ts), np.concatenate(ps)
+
+    @property
+    def per_period(self) -> int:
+        """Samples in one mains period at the present rate; ValueError unless a whole number
+        (only then does a plain mean over a period reject the mains exactly)."""
+        n = self.rate_hz / self.cfg.mains_hz
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ValueError(f"sample rate {self.rate_hz:g} Hz is not a whole multiple of the "
+                             f"mains frequency {self.cfg.mains_hz:g} Hz")
+        return int(round(n))
+
+    def read_means(self, t_end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stream up to ``t_end`` as mains-period means: (mean time s, mean kPa, standard
+        deviation kPa), :attr:`per_period` samples each; the samples of a period not yet
+        complete wait for the next call (a new rate starts afresh)."""
+        g = self.per_period
+        t, p = self.read_span(t_end)
+        t = np.concatenate([self._carry[0], t])
+        p = np.concatenate([self._carry[1], p])
+        m = (t.size // g) * g
+        self._carry = (t[m:], p[m:])
+        pg = p[:m].reshape(-1, g)
+        return t[:m].reshape(-1, g).mean(axis=1), pg.mean(axis=1), pg.std(axis=1)
 
     READ_AHEAD_S = 0.1  # read at least this much per DAQ call: 100 ms latency, 10 calls/s
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import InputError, read_text, untrusted
 from ..instruments.base import InstrumentError
+from ..instruments.transducer import LOG_RATE_HZ
 
 from .runfile import RunWriter
 
@@ -104,7 +105,7 @@ class Play:
 
     levels_kpa: tuple
     step_s: float
-    log_rate_hz: float = 250.0
+    log_rate_hz: float = LOG_RATE_HZ
     poll_s: float = 0.005
 
 
@@ -123,14 +124,13 @@ class Load:
     every ``trace_every``-th cycle (and of a cycle that fails) to the samples as phase 2. The
     loading stops (InstrumentError) at the first cycle whose step between the plateaus misses
     the signal's by more than ``tol_kpa`` (a burst, a leak, a valve that does not vent) or
-    that peaks above the pressure ceiling. Returns the number
-    of cycles done."""
+    that peaks above the pressure ceiling. Returns the number of cycles done."""
 
     shape: Any
     first: int
     cycles: int
     ao_rate_hz: float = 100.0
-    log_rate_hz: float = 250.0
+    log_rate_hz: float = LOG_RATE_HZ
     block_cycles: int = 10
     trace_every: int = 1000
     tol_kpa: float = 1.0
@@ -438,14 +438,12 @@ class Engine:
     def _play(self, msg: Play) -> int:
         rig = self.rig
         clock = rig.clock
-        tc = rig.config.transducer
-        group = int(round(msg.log_rate_hz / tc.mains_hz))
         presses = 0
         with rig.guarded():
             rig.keys.poll()  # what was pressed before the signal is not part of it
             rig.transducer.set_rate(msg.log_rate_hz)
             try:
-                rest_t, rest_p = np.empty(0), np.empty(0)
+                count = rig.transducer.per_period
                 for k, level in enumerate(msg.levels_kpa):
                     self._check_abort()
                     rig.valve.set_kpa(float(level))
@@ -453,29 +451,18 @@ class Engine:
                     self.emit({"type": "step", "t_s": t0, "step": k, "kpa": float(level)})
                     end = t0 + msg.step_s
                     while clock.now() < end - 1e-9:
-                        t, p = rig.transducer.read_span(min(end, clock.now() + msg.poll_s))
-                        if t.size == 0:
-                            clock.sleep(min(msg.poll_s, end - clock.now()))
+                        before = clock.now()
+                        t, p, s = rig.transducer.read_means(min(end, before + msg.poll_s))
+                        if clock.now() <= before:  # less than a sample was left to read
+                            clock.sleep(min(msg.poll_s, end - before))
                         for e in rig.keys.poll():
                             presses += e.kind == "press"
                             self.emit({"type": "key", "t_s": e.t, "note": e.note,
                                        "edge": e.kind, "step": k})
-                        t = np.concatenate([rest_t, t])
-                        p = np.concatenate([rest_p, p])
-                        m = (t.size // group) * group
-                        rest_t, rest_p = t[m:], p[m:]
-                        if m and self.writer is not None:
-                            pg = p[:m].reshape(-1, group)
-                            n = m // group
-                            self.writer.append({
-                                "t_s": t[:m].reshape(-1, group).mean(axis=1),
-                                "volume_ul": np.full(n, np.nan), "p_kpa": pg.mean(axis=1),
-                                "p_std_kpa": pg.std(axis=1), "count": np.full(n, group),
-                                "cycle": np.full(n, k), "stroke": np.full(n, -1),
-                                "direction": np.zeros(n), "phase": np.full(n, 2)})
+                        self._stream(t, p, s, count, k)
             finally:
                 rig.valve.vent()
-                rig.transducer.set_rate(tc.sample_rate_hz)
+                rig.transducer.set_rate(rig.config.transducer.sample_rate_hz)
         return presses
 
     def _trace(self, rows, t, p, p_std, count: int, msg: Load, *, failed: bool) -> None:
@@ -488,13 +475,17 @@ class Engine:
         T = msg.shape.period_s
         for r in rows[keep]:
             m = (t >= r["t_s"]) & (t < r["t_s"] + T)
-            n = int(m.sum())
-            if n == 0:
-                continue
-            self.writer.append({
-                "t_s": t[m], "volume_ul": np.full(n, np.nan), "p_kpa": p[m],
-                "p_std_kpa": p_std[m], "count": np.full(n, count), "cycle": np.full(n, r["cycle"]),
-                "stroke": np.full(n, -1), "direction": np.zeros(n), "phase": np.full(n, 2)})
+            self._stream(t[m], p[m], p_std[m], count, r["cycle"])
+
+    def _stream(self, t, p, p_std, count: int, cycle: int) -> None:
+        """Pressure-stream rows (phase 2: no syringe volume, no direction) for ``cycle``."""
+        n = t.size
+        if n == 0 or self.writer is None:
+            return
+        self.writer.append({
+            "t_s": t, "volume_ul": np.full(n, np.nan), "p_kpa": p, "p_std_kpa": p_std,
+            "count": np.full(n, count), "cycle": np.full(n, cycle), "stroke": np.full(n, -1),
+            "direction": np.zeros(n), "phase": np.full(n, 2)})
 
     def _pause(self) -> None:
         self.rig.safe()

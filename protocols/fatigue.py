@@ -22,6 +22,7 @@ import numpy as np
 from ..analysis.conditions import segment_thresholds, threshold_slopes
 from ..analysis.fatigue import Trapezoid, loading_stats
 from ..analysis.thresholds import AnalysisError
+from ..instruments.transducer import LOG_RATE_HZ
 from .engine import Checkpoint, Load, Note, Now, Prompt, VerifyVented, Wait
 from .pv import PROMPTS as PV_PROMPTS, PVParams, Segment, _prime, measure, precondition, \
     prompt_keys as pv_prompt_keys
@@ -52,7 +53,7 @@ class FatigueParams(PVParams):
     schedule: tuple = ()  # loading-cycle counts to characterise at; () = the paper's ladder
     recovery_s: float = 3600.0
     ao_rate_hz: float = 100.0
-    log_rate_hz: float = 250.0
+    log_rate_hz: float = LOG_RATE_HZ
     checkpoint_cycles: int = 100
     trace_every: int = 1000
     plateau_tol_kpa: float = 1.0

@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..analysis.thresholds import AnalysisError
+from ..instruments.transducer import LOG_RATE_HZ
 from .engine import Note, Play, Prompt, VerifyVented, Zero
 from .registry import Protocol, stored_params
 
@@ -44,7 +45,7 @@ class PianoParams:
     step_s: float = 0.25
     gap_kpa: float = 1.8
     k_sigma: float = 3.0
-    log_rate_hz: float = 250.0
+    log_rate_hz: float = LOG_RATE_HZ
 
     def __post_init__(self) -> None:
         for name in ("notes", "steps", "levels_kpa", "preparation_notes", "s_max", "s_min"):

@@ -31,7 +31,8 @@ def analyze_run(path: str | Path) -> dict:
 
 class ProgressSink:
     """Console progress (tqdm, on stderr): preconditioning as a count of steps and cycles (its
-    length is not known in advance), then the measurement with rate and ETA."""
+    length is not known in advance), then the measurement with rate and ETA; a fatigue
+    campaign's loading as cycles of the campaign's total."""
 
     def __init__(self, total_steps: int, enabled: bool = True) -> None:
         from tqdm import tqdm
@@ -44,15 +45,27 @@ class ProgressSink:
     def __call__(self, ev: dict) -> None:
         if ev["type"] == "sample":
             if ev["phase"] != self.phase:
+                after_loading = self.phase == "load"
                 self.phase = ev["phase"]
-                if self.phase == 0:
-                    self.bar.reset(total=self.total)
-                    self.bar.set_description("PV")
-                else:
-                    self.bar.set_description("preconditioning")
+                if after_loading or self.phase == 0:
+                    self.bar.reset()
+                    self.bar.initial, self.bar.unit = 0, "step"
+                    self.bar.set_postfix()
+                    self.bar.total = self.total if self.phase == 0 else None  # reset keeps it
+                self.bar.set_description("PV" if self.phase == 0 else "preconditioning")
             self.bar.update(1)
         elif ev["type"] == "stroke_end":
             self.bar.set_postfix(cycle=ev["cycle"] + 1)
+        elif ev["type"] == "loading_progress":
+            if self.phase != "load":
+                self.phase = "load"
+                self.bar.reset(total=ev["planned"] or None)
+                self.bar.initial = ev["cycle"]  # the rate and ETA count from here
+                self.bar.set_description("loading")
+                self.bar.unit = "cycle"
+            self.bar.n = ev["cycle"]
+            self.bar.set_postfix(top=f"{ev['high_kpa']:.1f} kPa", refresh=False)
+            self.bar.refresh()
 
     def close(self) -> None:
         self.bar.close()
