@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from ..analysis.conditions import (first_order_load_slopes, segment_thresholds,
                                    threshold_slopes)
 from ..analysis.thresholds import AnalysisError
-from .engine import Prompt
-from .pv import (PROMPTS as PV_PROMPTS, PVParams, Segment, characterise, measure_steps,
+from .engine import Prompt, Zero
+from .pv import (PROMPTS as PV_PROMPTS, Segment, SettledPVParams, characterise, measure_steps,
                  prompt_keys, stored_segments)
 from .registry import Protocol
 
@@ -23,13 +23,15 @@ PROMPTS = {
     **PV_PROMPTS,
     "weight": "Place the weight on the lever and position the actuator above the peg so the "
               "lever's lowest and highest angles are equal (S3.3 step 8).",
+    "unload": "Take the weight off the lever so that nothing presses the apex: the "
+              "transducer is zeroed next.",
     "peg": "Push the lever down to break contact, seat the peg on the centre of the cap and "
            "release the lever (S3.3 step 10).",
 }
 
 
 @dataclass(frozen=True)
-class LoadParams(PVParams):
+class LoadParams(SettledPVParams):
     """PV parameters plus the masses (g) and the forces on the apex they make (N); ``cycles``
     is per load."""
 
@@ -52,14 +54,20 @@ class LoadParams(PVParams):
 
 
 def segments(p: LoadParams) -> list[Segment]:
+    """One segment per load. Each starts with the transducer zeroed on the unloaded, relieved
+    actuator (the weight off, then placed): the loads are measured in order, so a zero that
+    drifts over the run would otherwise read as a load dependence (0.05 kPa/h over a default
+    run's 11 min is +0.007 kPa/N), and under a weight the apex reads 2 kPa/N even at dV = 0."""
     out = []
     for m, f in zip(p.masses_g, p.forces_n):
         what = ("Take every weight off the lever" if m == 0 else f"Place the {m:g} g weight")
-        out.append(Segment(
-            p.rate_ul_s, p.cycles, {"mass_g": float(m), "f_y_n": float(f)},
-            before=(Prompt("weight", f"{what}: F_y = {f:.3f} N. " + PROMPTS["weight"],
-                           action=("load", float(f))),),
-            each_cycle=(Prompt("peg", PROMPTS["peg"]),)))
+        weight = Prompt("weight", f"{what}: F_y = {f:.3f} N. " + PROMPTS["weight"],
+                        action=("load", float(f)))
+        before = ((weight, Zero(p.zero_s)) if m == 0 else
+                  (Prompt("unload", PROMPTS["unload"], action=("load", 0.0)), Zero(p.zero_s),
+                   weight))
+        out.append(Segment(p.rate_ul_s, p.cycles, {"mass_g": float(m), "f_y_n": float(f)},
+                           before=before, each_cycle=(Prompt("peg", PROMPTS["peg"]),)))
     return out
 
 
@@ -68,7 +76,8 @@ def load_plan(p: LoadParams, resume: dict | None = None):
 
 
 def _keys(p: LoadParams, resume: dict | None) -> list[str]:
-    return prompt_keys(resume) + ["weight", "peg"]
+    keys = prompt_keys(resume) + ["weight"]
+    return keys + (["unload"] if any(m > 0 for m in p.masses_g) else []) + ["peg"]
 
 
 def _labels(run) -> list[dict]:

@@ -88,6 +88,19 @@ class PVParams:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class SettledPVParams(PVParams):
+    """PV parameters for comparing conditions measured one after another (rates, loads):
+    preconditioned further than a PV run, since softening still under way while the
+    conditions go by reads as a dependence on them. At the PV tolerance the simulated
+    actuator still changes by 0.013 kPa RMS per cycle, as much as 40 µL/s of the default rate
+    dependence or 0.004 kPa/N of a load slope; 0.005 is just above the noise floor of that
+    change (0.0035 kPa on the simulated rig)."""
+
+    precondition_tol_kpa: float = 0.005
+    precondition_max: int = 20
+
+
 def _prime(p: PVParams, first: list[str]):
     for key in first:
         yield Prompt(key, PROMPTS[key])

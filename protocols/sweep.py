@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from ..analysis.conditions import segment_thresholds, threshold_slopes
 from ..analysis.thresholds import AnalysisError
-from .pv import (PROMPTS, PVParams, Segment, characterise, measure_steps, prompt_keys,
+from .pv import (PROMPTS, Segment, SettledPVParams, characterise, measure_steps, prompt_keys,
                  stored_segments)
 from .registry import Protocol
 
@@ -20,16 +20,10 @@ RATES_UL_S = (16.0, 30.0, 50.0, 70.0, 90.0)  # the paper's range: 16 µL/s to th
 
 
 @dataclass(frozen=True)
-class SweepParams(PVParams):
+class SweepParams(SettledPVParams):
     """PV parameters plus the rates (µL/s); ``cycles`` is per rate."""
 
     rates_ul_s: tuple = RATES_UL_S
-    # settled further than a PV run: softening still under way while the rates go by reads
-    # as a rate dependence. At the PV tolerance the simulated actuator still changes by
-    # 0.013 kPa RMS per cycle, as much as 40 µL/s of the default rate dependence; 0.005 is
-    # just above the noise floor of that change (0.0035 kPa on the simulated rig)
-    precondition_tol_kpa: float = 0.005
-    precondition_max: int = 20
 
     def __post_init__(self) -> None:
         # a run file stores the rates as a JSON list

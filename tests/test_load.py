@@ -48,6 +48,8 @@ def test_the_load_test_recovers_eq_8_and_the_first_order_model(tmp_path):
     prompts = [e["data"]["key"] for e in r.events if e["kind"] == "prompt"]
     assert prompts.count("weight") == 4 and prompts.count("peg") == 8
     assert kinds.count("segment") == 4
+    # the transducer zeroed on the unloaded actuator before each load (after the priming's)
+    assert prompts.count("unload") == 3 and kinds.count("zero") == 1 + 4
     again = run("analyze", str(out), "--json")
     assert again.returncode == 0 and json.loads(again.stdout) == res
     fig = tmp_path / "s7.svg"
