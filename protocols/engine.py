@@ -11,7 +11,9 @@ each one's result. The engine owns what every protocol needs and none should re-
 * **operator prompts**: answered interactively, by ``--yes``, or from an answer file; on the
   simulated rig a prompt's physical action (turning the stopcock) is performed by the simulated
   operator;
-* **one event stream** to sinks: the run-file writer, console progress, the live-plot hook.
+* **one event stream** to sinks: the run-file writer, console progress, the live window;
+* **controls**: anything that can ask for a pause, a resume or an abort besides Ctrl-C (the
+  live window's buttons) is polled at every step and message.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import os
 import signal
 import sys
 from dataclasses import dataclass, field
-from typing import Any, Callable, Generator, Iterable
+from typing import Any, Callable, Generator, Iterable, Protocol
 
 import numpy as np
 
@@ -146,7 +148,18 @@ class Note:
 
 
 Plan = Generator[Any, Any, None]
-STREAM_ONLY = ("sample", "loading_progress")  # events for the sinks, not the run file
+# events for the sinks, not the run file (which has the rows they carry, or the attempt)
+STREAM_ONLY = ("sample", "stream", "cycles", "loading_progress", "run")
+COMMANDS = ("pause", "resume", "abort")
+
+
+class Control(Protocol):
+    """Asks the engine to pause (at the next checkpoint), resume or abort; polled, so the one
+    asking never waits on the run."""
+
+    def poll(self) -> str | None:
+        """The latest command ("pause", "resume", "abort"), None, or "detached" once it can
+        ask no more (a closed window)."""
 
 
 class Aborted(Exception):
@@ -226,6 +239,7 @@ class Engine:
 
     def __init__(self, rig, writer: RunWriter | None, *, answers: Answers, limits: Limits,
                  sinks: Iterable[Callable[[dict], None]] = (),
+                 controls: Iterable[Control] = (),
                  complete_status: str = "complete") -> None:
         self.complete_status = complete_status
         self.rig = rig
@@ -233,6 +247,8 @@ class Engine:
         self.answers = answers
         self.limits = limits
         self.sinks = list(sinks)
+        self.controls = list(controls)
+        self._resume_requested = False
         self.pause_requested = False
         self.abort_requested = False
         self._interrupts = 0
@@ -262,8 +278,24 @@ class Engine:
             self.abort_requested = True
 
     def _check_abort(self) -> None:
+        if self.controls:
+            self._poll_controls()
         if self.abort_requested:
             raise KeyboardInterrupt
+
+    def _poll_controls(self) -> bool:
+        """Take in the controls' commands; False when every control has detached."""
+        attached = False
+        for c in self.controls:
+            cmd = c.poll()
+            attached |= cmd != "detached"
+            if cmd == "pause":
+                self.pause_requested = True
+            elif cmd == "resume":
+                self._resume_requested = True
+            elif cmd == "abort":
+                self.abort_requested = True
+        return attached
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -316,7 +348,8 @@ class Engine:
         now = rig.clock.now
         if isinstance(msg, Stroke):
             self.emit({"type": "stroke_start", "t_s": now(), "cycle": msg.cycle,
-                       "stroke": msg.stroke, "volume_ul": msg.volume_ul, "phase": msg.phase})
+                       "stroke": msg.stroke, "volume_ul": msg.volume_ul, "phase": msg.phase,
+                       "rate_ul_s": msg.rate_ul_s})
             direction = 1 if msg.volume_ul > 0 else -1
 
             def sink(s):
@@ -406,12 +439,13 @@ class Engine:
             bad = np.flatnonzero((rows["reached"] == 0) | over)
             if bad.size:
                 rows = rows[:bad[0] + 1]
+            self._trace(rows, t, p, p_std, count, msg, failed=bool(bad.size))
             if self.writer is not None:
-                self._trace(rows, t, p, p_std, count, msg, failed=bool(bad.size))
                 self.writer.append_cycles(rows)
             done[0] = j + rows.size
             last = rows[-1]
             for f in self.sinks:
+                f({"type": "cycles", "t_s": float(last["t_s"]), "rows": rows})
                 f({"type": "loading_progress", "t_s": float(last["t_s"]),
                    "cycle": int(last["cycle"]) + 1, "planned": msg.planned,
                    "peak_kpa": float(last["peak_kpa"]), "high_kpa": float(last["high_kpa"]),
@@ -478,9 +512,16 @@ class Engine:
             self._stream(t[m], p[m], p_std[m], count, r["cycle"])
 
     def _stream(self, t, p, p_std, count: int, cycle: int) -> None:
-        """Pressure-stream rows (phase 2: no syringe volume, no direction) for ``cycle``."""
+        """Pressure-stream rows (phase 2: no syringe volume, no direction) for ``cycle``: to
+        the run file, and to the sinks as one "stream" event (arrays)."""
         n = t.size
-        if n == 0 or self.writer is None:
+        if n == 0:
+            return
+        if self.sinks:
+            ev = {"type": "stream", "t_s": t, "p_kpa": p, "cycle": int(cycle)}
+            for f in self.sinks:
+                f(ev)
+        if self.writer is None:
             return
         self.writer.append({
             "t_s": t, "volume_ul": np.full(n, np.nan), "p_kpa": p, "p_std_kpa": p_std,
@@ -490,6 +531,12 @@ class Engine:
     def _pause(self) -> None:
         self.rig.safe()
         self.emit({"type": "pause", "t_s": self.rig.clock.now()})
+        self._resume_requested = False
+        if self.controls and self._wait_for_controls():
+            self.pause_requested = False
+            self._interrupts = 0
+            self.emit({"type": "resume", "t_s": self.rig.clock.now()})
+            return
         if self.answers.yes or not sys.stdin or not sys.stdin.isatty():
             raise Aborted("paused without an operator to resume: stopped at the checkpoint")
         # at the prompt Ctrl-C must interrupt input() itself: Python's own handler does that
@@ -501,6 +548,24 @@ class Engine:
         self.pause_requested = False
         self._interrupts = 0
         self.emit({"type": "resume", "t_s": self.rig.clock.now()})
+
+
+    def _wait_for_controls(self) -> bool:
+        """Paused: wait for a control's resume (True) or abort (KeyboardInterrupt, as a second
+        Ctrl-C); False once every control has detached (the terminal takes over).
+
+        The wait is the operator's, in wall time, whatever the rig's clock: the rig is safe
+        and a simulated rig must not age while nobody looks."""
+        import time
+
+        while self._poll_controls():
+            if self.abort_requested:
+                raise KeyboardInterrupt
+            if self._resume_requested:
+                self._resume_requested = False
+                return True
+            time.sleep(0.05)
+        return False
 
 
 def _simulated_operator(sim, action: tuple) -> None:

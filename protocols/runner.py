@@ -87,9 +87,10 @@ def run_pv(out: str | Path, config: RigConfig, params: PVParams, **kw) -> RunOut
 def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: Answers,
                  sim_options: dict | None = None, actuator_meta: dict | None = None,
                  notes: str = "", resume: bool = False, progress: bool = True,
-                 sinks=()) -> RunOutcome:
+                 sinks=(), controls=()) -> RunOutcome:
     """Run ``proto`` (a :class:`registry.Protocol`) on the configured rig into ``out``;
-    analyse it when complete.
+    analyse it when complete. ``sinks`` get the engine's events, ``controls`` may pause,
+    resume and abort it (:class:`engine.Control`; the live window is both).
 
     With ``resume``, ``out`` is a run that crashed or stopped: it is rebased (a crash image is
     kept as ``*.crashed.h5``; the stroke after the last checkpoint is marked superseded) and
@@ -156,8 +157,12 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                          if proto.progress_steps else None)
                 bar = ProgressSink(steps, enabled=progress and sys.stderr.isatty())
                 engine = Engine(rig, writer, answers=answers, limits=Limits(),
-                                sinks=[bar, *sinks],
+                                sinks=[bar, *sinks], controls=controls,
                                 complete_status="resumed" if writer.attempt else "complete")
+                engine.emit({"type": "run", "t_s": rig.clock.now(), "protocol": proto.name,
+                             "title": proto.title, "params": params.as_dict(),
+                             "steps": steps, "ul_per_step": config.pump.ul_per_step,
+                             "path": str(out), "attempt": writer.attempt})
                 try:
                     status = engine.run(proto.plan(params, checkpoint))
                 finally:

@@ -60,6 +60,10 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
                      help="Operator notes stored in the run file."),
         click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON."),
         click.option("--overwrite", is_flag=True, help="Replace an existing run file."),
+        click.option("--live", is_flag=True,
+                     help="Show the run in the live window (pyqtgraph, its own process): the "
+                          "curves as they form, the status, pause, resume and abort. Without "
+                          "a display, says so and runs without it."),
     ]
     for o in reversed(opts):
         fn = o(fn)
@@ -67,8 +71,8 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
 
 
 def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, out,
-            resume_file, yes, answers_file, notes, as_json, overwrite, sim_extra=None,
-            meta_extra: dict | None = None) -> None:
+            resume_file, yes, answers_file, notes, as_json, overwrite, live=False,
+            sim_extra=None, meta_extra: dict | None = None) -> None:
     """Check everything, run protocol ``kind`` and report.
 
     ``params_of(cfg)`` builds the protocol's parameters (ValueError: bad input);
@@ -103,10 +107,16 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
         params.check()
     except ValueError as e:
         raise BadInput(str(e)) from None
+    link = None
+    if live:
+        from ..live.launch import start
+
+        link = start(lambda line: click.echo(line, err=True))
+    extra = {"sinks": [link], "controls": [link]} if link is not None else {}
     try:
         outcome = run_protocol(proto, path, cfg, params, answers=answers,
                                sim_options=sim_options, actuator_meta=meta, notes=notes,
-                               resume=bool(resume_file))
+                               resume=bool(resume_file), **extra)
     except Aborted as e:
         click.echo(f"stopped: {e}; {safe_text(e)}; {kept(path, kind)}", err=True)
         sys.exit(EXIT_NO_SOLUTION)
@@ -116,6 +126,9 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
     except KeyboardInterrupt as e:
         click.echo(interrupted(path, e, kind), err=True)
         sys.exit(EXIT_NO_SOLUTION)
+    finally:
+        if link is not None:
+            link.finish()
     if outcome.already_finished:
         click.echo(f"{path}: the run is finished ({outcome.status}); nothing to resume",
                    err=True)
