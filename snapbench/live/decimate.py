@@ -95,7 +95,7 @@ class Series:
         """(first sample index, minimum, maximum) of each column, from the block summaries;
         the part-blocks at each end from the samples themselves."""
         y = self.y.view()
-        kb = max(k // BLOCK, 1)
+        kb = max(-(-k // BLOCK), 1)  # blocks per column, rounded up: at most width columns
         b0 = -(-i0 // BLOCK)  # first whole block
         b1 = max(min(i1 // BLOCK, self._bmin.n), b0)
         lo, hi = _columns(self._bmin.view()[b0:b1], kb, self._bmax.view()[b0:b1])
