@@ -215,3 +215,43 @@ def plot_shapes(model, curve, path: str | Path) -> None:
                  "cross-sections (cavity surface in red)", fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_preisach(chart, actuators, g_kpa: float, path: str | Path, *, candidates=None,
+                  s_max=(), s_min=()) -> None:
+    """Fig. 4D: designed thresholds in the Preisach plane (p_max across, p_min up, kPa) over
+    the region conical shells of the chart reach at shear modulus ``g_kpa``, and the part of it
+    the S8 constraints allow (``candidates``: :func:`demonstrator.allowed`'s arrays).
+    ``actuators``: objects with ``name``, ``p_max_kpa``, ``p_min_kpa``; their ranks along each
+    axis are s_max and s_min. PNG or SVG by the suffix."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(5.6, 5.0), constrained_layout=True)
+    a = chart.field("p_max", 121)[2].ravel() * g_kpa
+    b = chart.field("p_min", 121)[2].ravel() * g_kpa
+    ok = np.isfinite(a) & np.isfinite(b)
+    ax.plot(a[ok], b[ok], ".", ms=2, color="0.82", label="conical shells (chart)")
+    if candidates is not None and len(candidates["p_max"]):
+        ax.plot(candidates["p_max"], candidates["p_min"], ".", ms=2, color="C0", alpha=0.35,
+                label="within the S8 limits")
+    hi = float(np.nanmax(a[ok])) if ok.any() else 1.0
+    ax.plot([0, hi], [0, hi], "k:", lw=0.8, label="p_min = p_max")
+    ax.axhline(0, color="k", lw=0.5)
+    for i, act in enumerate(actuators):
+        c = f"C{(i + 1) % 10}"
+        ax.plot(act.p_max_kpa, act.p_min_kpa, "o", ms=8, mfc=c, mec="k")
+        ax.annotate(act.name, (act.p_max_kpa, act.p_min_kpa), xytext=(5, 4),
+                    textcoords="offset points", fontsize=9)
+    ax.set_xlabel("p_max (kPa)")
+    ax.set_ylabel("p_min (kPa)")
+    title = "designed thresholds in the Preisach plane"
+    if s_max:
+        title += f"\ns_max {' '.join(s_max)}   s_min {' '.join(s_min)}"
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper left", markerscale=3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -350,9 +350,12 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
               help="Smallest difference between two actuators' thresholds (S8).")
 @click.option("--out", type=click.Path(dir_okay=False),
               help="Also draw the chart with the actuators marked (Fig. S25): .png or .svg.")
+@click.option("--preisach", type=click.Path(dir_okay=False),
+              help="Also draw the thresholds in the Preisach plane (Fig. 4D): .png or .svg.")
 @JSON
 @STUDY
-def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_json, study):
+def design_actuators(melody, material, ro_text, supply_text, gap_text, out, preisach, as_json,
+                     study):
     """The piano demonstrator's actuators (S8): orderings, thresholds, geometries."""
     from ..design.sequence import melodies, solver as sequence
     from ..design.demonstrator import MATERIALS, DemonstratorError, design_actuators
@@ -366,13 +369,22 @@ def design_actuators(melody, material, ro_text, supply_text, gap_text, out, as_j
     ro = length_mm(ro_text, "--ro")
     if out:
         writable_file(out, "--out", (".png", ".svg"))
+    if preisach:
+        writable_file(preisach, "--preisach", (".png", ".svg"))
     chart = load_chart(study)
+    supply = pressure_kpa(supply_text, "--supply", positive=True)
     try:
-        acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa,
-                                supply_kpa=pressure_kpa(supply_text, "--supply", positive=True),
+        acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=supply,
                                 gap_kpa=pressure_kpa(gap_text, "--gap", positive=True))
     except DemonstratorError as e:
         raise BadInput(str(e)) from None
+    if preisach:
+        from ..design.demonstrator import allowed
+        from ..design.figures import plot_preisach
+
+        plot_preisach(chart, acts, g_kpa, preisach, candidates=allowed(chart, g_kpa,
+                                                                       supply_kpa=supply),
+                      s_max=sol.s_max, s_min=sol.s_min)
     if out:
         from ..design.demonstrator import TABLE_S5
         from ..design.figures import plot_chart

@@ -23,7 +23,8 @@ def view_cmd(path, snapshot, size):
     A run that another process is still writing is followed as it grows (the file is
     read as a SWMR reader, only the new rows each time), until it ends. The window is closed
     by the user; with --snapshot it saves one PNG when the file is read to its end (or when a
-    run still being written ends) and exits.
+    run still being written ends) and exits, as an offscreen window (QT_QPA_PLATFORM=offscreen)
+    does without saving.
 
     Exit status: 0 done, 2 not a run file or no display (use --snapshot).
     """
@@ -58,14 +59,16 @@ def view_cmd(path, snapshot, size):
     win = LiveWindow(source, title=f"snapbench view {path}")
     win.resize(w, h)
     win.show()
-    if snapshot:
+    if snapshot or app.platformName() in ("offscreen", "minimal"):
+        # nobody can close an offscreen window: it ends once the file is read to its end
         done = [0]
 
         def watch():
             if source.finished:
                 done[0] += 1
             if done[0] >= 3:
-                win.grab().save(snapshot)
+                if snapshot:
+                    win.grab().save(snapshot)
                 app.quit()
 
         timer = QtCore.QTimer()

@@ -3,8 +3,8 @@
 Opens the window on the feed a run writes (:mod:`launch` starts it). Where nobody can see it
 (Qt's offscreen platform) it ends by itself once the run has ended and everything is drawn;
 ``SNAPBENCH_LIVE_SNAPSHOT=PATH`` saves the last frame as a PNG first, and
-``SNAPBENCH_LIVE_STALL=SECONDS`` freezes its GUI thread that long once, a second after it
-opened (both for tests and benchmarks).
+``SNAPBENCH_LIVE_STALL=SECONDS[@AFTER]`` freezes its GUI thread that long once, AFTER
+seconds (default 1) after it opened (both for tests and benchmarks).
 """
 
 from __future__ import annotations
@@ -16,6 +16,13 @@ import sys
 def main(argv: list[str]) -> int:
     from .feed import FeedReader
 
+    if hasattr(os, "nice"):
+        # the run's process comes first for the CPU too: a window busy drawing (or frozen in
+        # a loop) yields its core to the acquisition on a two-core machine
+        try:
+            os.nice(10)
+        except OSError:
+            pass
     if len(argv) != 1:
         print("usage: python -m snapbench.live.app FEED", file=sys.stderr)
         return 2
@@ -42,9 +49,9 @@ def main(argv: list[str]) -> int:
     parent = os.getppid()
     offscreen = app.platformName() in ("offscreen", "minimal")
     snapshot = os.environ.get("SNAPBENCH_LIVE_SNAPSHOT")
-    stall = float(os.environ.get("SNAPBENCH_LIVE_STALL", "0") or 0)
+    stall, _, after = os.environ.get("SNAPBENCH_LIVE_STALL", "").partition("@")
     if stall:
-        QtCore.QTimer.singleShot(1000, lambda: win.stall(stall))
+        QtCore.QTimer.singleShot(int(1000 * float(after or 1)), lambda: win.stall(float(stall)))
     idle = [0]
 
     def watch() -> None:

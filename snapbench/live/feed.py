@@ -31,7 +31,7 @@ EVENT_CAP = 1 << 22  # bytes (4 MB)
 _HEADER = 64 * 8
 _MESSAGE = 512
 # header slots
-_MAGIC, _SAMPLES, _EVENT_BYTES, _CMD_SEQ, _VIEWER, _RUN = 0, 1, 2, 3, 4, 5
+_MAGIC, _SAMPLES, _EVENT_BYTES, _CMD_SEQ, _VIEWER, _RUN, _READ = 0, 1, 2, 3, 4, 5, 6
 _CMD_RING = 8  # slots 8..15: the last 8 commands
 VIEWER_STATES = ("starting", "showing", "failed", "closed")
 RUN_STATES = ("running", "finished")
@@ -181,6 +181,10 @@ class FeedWriter(_Mapped):
             return "detached"
         return cmd
 
+    def behind(self) -> int:
+        """Rows written that the window has not read yet (a slow or frozen window)."""
+        return self._n - int(self.header[_READ])
+
     def finish(self) -> None:
         """The run has ended (the window keeps what it shows)."""
         self.header[_RUN] = 1
@@ -218,6 +222,7 @@ class FeedReader(_Mapped):
             self.lost_samples += keep
             rows = rows[keep:]
         self._n = n
+        self.header[_READ] = n
         return rows, self._read_events()
 
     def _read_events(self) -> list[dict]:
