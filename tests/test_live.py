@@ -258,26 +258,22 @@ def test_nothing_is_redrawn_when_nothing_changed(qtbot, tmp_path, feed):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Small sweep, load, fatigue and piano runs on the simulated rig (the piano with --live:
-    its window in its own process, saving its last frame)."""
-    d = tmp_path_factory.mktemp("live-runs")
-    env = {**os.environ, "QT_QPA_PLATFORM": "offscreen",
-           "SNAPBENCH_LIVE_SNAPSHOT": str(d / "piano-live.png")}
-    cmds = {
-        "sweep": ["run", "sweep", "--flows", "30,90", "--cycles", "1", "--volume", "600"],
-        "load": ["run", "load", "--masses", "0,50", "--cycles", "1", "--volume", "600"],
-        "fatigue": ["run", "fatigue", "--cycles", "200", "--schedule", "100", "--recovery",
-                    "10min", "--pv-cycles", "1", "--volume", "600"],
-        "piano": ["run", "piano", "--melody", "ode-to-joy", "--pv-cycles", "1", "--live"],
-    }
-    out = {}
-    for kind, args in cmds.items():
-        path = d / f"{kind}.h5"
-        p = subprocess.run(CLI + args + ["--rig", "sim", "--yes", "--out", str(path)],
-                           capture_output=True, text=True, timeout=600, env=env)
-        assert p.returncode == 0, p.stderr
-        out[kind] = path
-    out["piano-live.png"] = d / "piano-live.png"
+    """`snapbench gallery --quick`: small PV, piano (both with --live: the window in its own
+    process, saving its last frame), sweep, load and fatigue runs on the simulated rig, a
+    figure of each and the Preisach plane."""
+    from snapbench.cli.gallery import RUNS
+
+    d = tmp_path_factory.mktemp("gallery")
+    p = subprocess.run(CLI + ["gallery", "--quick", "--out", str(d)], capture_output=True,
+                       text=True, timeout=900)
+    assert p.returncode == 0, p.stderr
+    for name, _, _ in RUNS:
+        if name:
+            assert (d / name).stat().st_size > 10_000, name
+    out = {kind: d / "runs" / f"{kind}.h5" for kind in ("pv", "sweep", "load", "fatigue",
+                                                        "piano")}
+    out["piano-live.png"] = d / "live-piano.png"
+    out["pv-live.png"] = d / "live-pv.png"
     return out
 
 
@@ -295,16 +291,19 @@ def test_viewer_builds_each_protocols_view_on_its_run(qtbot, runs, kind):
     if kind in ("sweep", "load"):
         labels = [s.label for s in win.model.segments]
         par = run.parameters
-        assert labels == (["30 µL/s", "90 µL/s"] if kind == "sweep" else
+        assert labels == ([f"{r:g} µL/s" for r in par["rates_ul_s"]] if kind == "sweep" else
                           [f"F = {f:.2f} N ({m:g} g)"
                            for m, f in zip(par["masses_g"], par["forces_n"])])
+        assert len(labels) > 2
         # the earlier segment's curves in its own item, with its legend entry
         assert ("seg", 0) in win.view.groups
     if kind == "fatigue":
-        assert len(win.model.fatigue["peak_kpa"]) == run.cycles.size == 200
+        assert len(win.model.fatigue["peak_kpa"]) == run.cycles.size == 2000
         x, y = win.view.traces[1].item.getData()  # plateaus held: about 30 kPa
         assert np.median(y) == pytest.approx(30.0, abs=0.5)
-        assert [t[0] for t in win.model.trend] == [0, 100, 200]
+        counts = sorted({e["data"]["loading_cycles"] for e in run.events
+                         if e["kind"] == "segment"})
+        assert [t[0] for t in win.model.trend] == counts and counts[-1] == 2000
     if kind == "piano":
         params = run.parameters
         assert set(win.model.keys) == set(params["thresholds"])
@@ -314,14 +313,14 @@ def test_viewer_builds_each_protocols_view_on_its_run(qtbot, runs, kind):
         assert len(win.view.bars) == len(win.model.keys)
 
 
-def test_live_piano_window_in_its_own_process_drew_the_performance(runs):
+def test_live_windows_in_their_own_process_drew_the_run(runs):
     from pyqtgraph.Qt import QtGui
 
-    png = runs["piano-live.png"]
-    assert png.exists()
-    img = QtGui.QImage(str(png))
+    img = QtGui.QImage(str(runs["piano-live.png"]))
     assert img.width() >= 800
     assert _pixels(img, (0x1f, 0x77, 0xb4), tol=12) > 2000  # the supply pressure trace
+    img = QtGui.QImage(str(runs["pv-live.png"]))
+    assert _pixels(img, (0x11, 0x11, 0x11)) > 300  # the current PV curve
 
 
 def test_viewer_follows_a_run_another_process_is_writing(qtbot, tmp_path):
