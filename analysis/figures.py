@@ -51,7 +51,7 @@ def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str
         cur = analysis.get("curve", {}).get(name)
         if cur:
             ax.plot(cur["volume_ul"], cur["p_kpa"], color=c, lw=1.4)
-    for key, vkey, mk in (("p_max_kpa", "dv_pmax_ul", "v"), ("p_min_kpa", "dv_pmin_ul", "^")):
+    for key, vkey, mk in (("p_max_kpa", "dv_pmax_ul", "^"), ("p_min_kpa", "dv_pmin_ul", "v")):
         if analysis.get(key) is not None and analysis.get(vkey) is not None:
             ax.plot(analysis[vkey], analysis[key], mk, color="k", ms=7,
                     label=f"{key.split('_kpa')[0]} {analysis[key]:.2f} kPa")
@@ -86,8 +86,8 @@ def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> No
         return np.array([np.nan if r.get(key) is None else r[key] for r in rows], float)
 
     b2 = b.twinx()
-    for ax, key, color, mk, name in ((b, "p_max", "tab:blue", "v", "p_max (inflation)"),
-                                     (b2, "p_min", "tab:orange", "^", "p_min (deflation)")):
+    for ax, key, color, mk, name in ((b, "p_max", "tab:blue", "^", "p_max (inflation)"),
+                                     (b2, "p_min", "tab:orange", "v", "p_min (deflation)")):
         y, e = col(f"{key}_kpa"), col(f"{key}_std_kpa")
         ax.errorbar(q, y, yerr=np.nan_to_num(e), fmt=mk + "-", color=color, capsize=3,
                     label=name)
@@ -128,7 +128,7 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> Non
     a.set_title("A  PV curves under an apex load")
     a.legend(fontsize=8)
     f = np.array([r["f_y_n"] for r in rows], float)
-    for key, color, mk in (("p_max", "tab:blue", "v"), ("p_min", "tab:orange", "^")):
+    for key, color, mk in (("p_max", "tab:blue", "^"), ("p_min", "tab:orange", "v")):
         y = np.array([np.nan if r.get(f"{key}_kpa") is None else r[f"{key}_kpa"] for r in rows])
         e = np.array([r.get(f"{key}_std_kpa") or 0.0 for r in rows])
         s = analysis.get(f"d{key.replace('_', '')}_dfy_kpa_per_n", {})
@@ -159,7 +159,7 @@ def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
     a2 = fig.add_subplot(grid[:, 1])
     chars = analysis["characterisations"]
     n = np.array([c["cycle"] for c in chars], float)
-    for q, color, mk in (("p_max", "tab:blue", "v"), ("p_min", "tab:orange", "^")):
+    for q, color, mk in (("p_max", "tab:blue", "^"), ("p_min", "tab:orange", "v")):
         ax = axes[q]
         y = np.array([np.nan if c[f"{q}_kpa"] is None else c[f"{q}_kpa"] for c in chars])
         e = np.array([c.get(f"{q}_std_kpa") or 0.0 for c in chars])

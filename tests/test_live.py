@@ -258,13 +258,13 @@ def test_nothing_is_redrawn_when_nothing_changed(qtbot, tmp_path, feed):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """`snapbench gallery --quick`: small PV, piano (both with --live: the window in its own
+    """`snapbench gallery`: small PV, piano (both with --live: the window in its own
     process, saving its last frame), sweep, load and fatigue runs on the simulated rig, a
     figure of each and the Preisach plane."""
     from snapbench.cli.gallery import RUNS
 
     d = tmp_path_factory.mktemp("gallery")
-    p = subprocess.run(CLI + ["gallery", "--quick", "--out", str(d)], capture_output=True,
+    p = subprocess.run(CLI + ["gallery", "--out", str(d)], capture_output=True,
                        text=True, timeout=900)
     assert p.returncode == 0, p.stderr
     for name, _, _ in RUNS:
@@ -298,12 +298,12 @@ def test_viewer_builds_each_protocols_view_on_its_run(qtbot, runs, kind):
         # the earlier segment's curves in its own item, with its legend entry
         assert ("seg", 0) in win.view.groups
     if kind == "fatigue":
-        assert len(win.model.fatigue["peak_kpa"]) == run.cycles.size == 2000
+        assert len(win.model.fatigue["peak_kpa"]) == run.cycles.size == 10_000
         x, y = win.view.traces[1].item.getData()  # plateaus held: about 30 kPa
         assert np.median(y) == pytest.approx(30.0, abs=0.5)
         counts = sorted({e["data"]["loading_cycles"] for e in run.events
                          if e["kind"] == "segment"})
-        assert [t[0] for t in win.model.trend] == counts and counts[-1] == 2000
+        assert [t[0] for t in win.model.trend] == counts and counts[-1] == 10_000
     if kind == "piano":
         params = run.parameters
         assert set(win.model.keys) == set(params["thresholds"])

@@ -44,15 +44,12 @@ RUNS = [
 @cli.command("gallery", short_help="The README's still figures, from the simulated rig.")
 @click.option("--out", "folder", required=True, type=click.Path(file_okay=False),
               help="Folder for the PNGs (created); the run files go to its runs/.")
-@click.option("--quick", is_flag=True,
-              help="Shorter runs (1 cycle each, a 2,000-cycle campaign): the same kinds of "
-                   "figure, coarser, in about a minute.")
-def gallery(folder, quick):
+def gallery(folder):
     """Make the README's still figures from the simulated rig, none drawn by hand: the live
     window (`--live`) on a PV run and on the piano, one figure of each kind `snapbench figure`
     draws (PV, sweep, load, fatigue, piano), and the Preisach plane of Ode to Joy's designed
     thresholds (Fig. 4D). Each comes from a run of the built-in simulated rig, in its own
-    process, offscreen; the run files stay in FOLDER/runs.
+    process, offscreen; the run files stay in FOLDER/runs. About a minute on two cores.
 
     Exit status: 0 done, 1 a step failed (its message), 2 bad input.
     """
@@ -64,8 +61,7 @@ def gallery(folder, quick):
         runs.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise BadInput(f"--out {folder}: cannot create it ({e.strerror or e})") from None
-    values = {"runs": str(runs), "cycles": "1" if quick else "2",
-              "pv_cycles": "1" if quick else "2", "loading": "2000" if quick else "10000"}
+    values = {"runs": str(runs), "cycles": "2", "pv_cycles": "2", "loading": "10000"}
     env = {**os.environ, "QT_QPA_PLATFORM": "offscreen"}
     for name, what, args in RUNS:
         target = out / name if name else None
