@@ -31,6 +31,10 @@ def main(argv: list[str]) -> int:
     except (OSError, ValueError) as e:
         print(f"live: cannot open the feed ({e})", file=sys.stderr)
         return 2
+    try:  # both ends have it mapped now: a killed run leaves nothing in /dev/shm
+        os.unlink(argv[0])
+    except OSError:
+        pass
     try:
         import pyqtgraph as pg
         from pyqtgraph.Qt import QtCore
