@@ -465,3 +465,87 @@ def test_analyze_of_a_simulated_curve_agrees_with_simulate(tmp_path):
     assert row["status"] == "ok"
     assert row["v_min_over_ro3"] == pytest.approx(sim["v_min_over_ro3"], rel=5e-3)
     assert row["v_max_over_ro3"] == pytest.approx(sim["v_max_over_ro3"], rel=5e-3)
+
+
+# --- the admissible-path rule (issue #9, part 1), on synthetic strokes --------------------
+
+def _stroke(v, p, fold=None, strain=None):
+    n = len(v)
+    return {"v": np.asarray(v, float), "p": np.asarray(p, float), "y": np.zeros(n),
+            "u": np.zeros(n), "fold": np.zeros(n) if fold is None else np.asarray(fold, float),
+            "strain": np.full(n, 0.3) if strain is None else np.asarray(strain, float)}
+
+
+def _curve(infl, defl=None, snaps=None, asym=None):
+    from snapbench.design.shell.model import Curve
+
+    g = Geometry(46, 1.44)
+    defl = defl if defl is not None else _stroke([2.0, 1.0, 0.0], [1.0, 0.5, 0.0])
+    return Curve(g, Material(), infl, defl, 100.0, None, None, 0.0, 0.0, 0, 0,
+                 snaps=snaps or {}, asym=asym or {})
+
+
+# inflation: p = sin(v) on 0..3 (a maximum of 1 at v = pi/2), volumes in mm^3
+_V = np.linspace(0.0, 3.0, 31)
+
+
+def test_rule_takes_the_first_pressure_maximum_when_the_branch_is_admissible():
+    from snapbench.design.shell.model import admissible
+
+    a = admissible(_curve(_stroke(_V, np.sin(_V))), "infl")
+    assert a["end"] == "extremum" and a["where"] == "end of stroke"
+    assert a["p"] == pytest.approx(1.0, abs=2e-4) and a["v"] == pytest.approx(np.pi / 2, abs=0.01)
+
+
+@pytest.mark.parametrize("field,why", [("fold", "self-contact"), ("strain", "strain")])
+def test_rule_leaves_the_branch_at_the_first_inadmissible_state(field, why):
+    from snapbench.design.shell.model import STRAIN_LIMIT, admissible
+
+    bad = np.zeros(_V.size)
+    bad[10:] = 1.0 if field == "fold" else STRAIN_LIMIT + 0.1  # from v = 1.0, before the top
+    s = _stroke(_V, np.sin(_V), **{field: bad if field == "fold" else 0.3 + bad})
+    a = admissible(_curve(s), "infl")
+    assert a["end"] == why
+    # the last admissible state: row 9, v = 0.9
+    assert a["v"] == pytest.approx(0.9) and a["p"] == pytest.approx(np.sin(0.9))
+
+
+def test_rule_leaves_the_branch_where_a_mode_is_lost_or_at_the_first_fold():
+    from snapbench.design.shell.model import admissible
+
+    a = admissible(_curve(_stroke(_V, np.sin(_V)), asym={"infl": (3, 1.05, 0.0)}), "infl")
+    assert a["end"] == "mode n=3" and a["v"] == pytest.approx(1.0)
+    a = admissible(_curve(_stroke(_V, np.sin(_V)), snaps={"infl": [1.25]}), "infl")
+    assert a["end"] == "fold" and a["v"] == pytest.approx(1.2)
+    # a mode lost after the maximum leaves the threshold at the maximum
+    a = admissible(_curve(_stroke(_V, np.sin(_V)), asym={"infl": (1, 2.5, 0.0)}), "infl")
+    assert a["end"] == "extremum" and a["where"] == "mode n=1"
+
+
+def test_rule_on_deflation_takes_the_first_minimum_before_an_inadmissible_dive():
+    from snapbench.design.shell.model import admissible
+
+    v = np.linspace(3.0, 0.0, 31)
+    # a shallow minimum of 0.5 at v = 2, then (folded through itself) a dive to -1 at v = 0.5
+    p = 0.5 + 0.5 * (v - 2.0) ** 2
+    p[v < 1.5] = 0.625 - 1.625 * np.sin(np.pi * (1.5 - v[v < 1.5]) / 2.0)
+    fold = (v < 1.45).astype(float)
+    c = _curve(_stroke(_V, np.sin(_V)), _stroke(v, p, fold=fold))
+    a = admissible(c, "defl")
+    assert a["end"] == "extremum" and a["where"] == "self-contact"
+    assert a["p"] == pytest.approx(0.5, abs=1e-6) and a["v"] == pytest.approx(2.0, abs=1e-6)
+    assert thresholds(c)["p_min_rule_over_g"] == pytest.approx(0.5 / c.material.g_kpa)
+    # without the fold flags, the same stroke's threshold is still its first minimum, not
+    # its deepest
+    a = admissible(_curve(_stroke(_V, np.sin(_V)), _stroke(v, p)), "defl")
+    assert a["p"] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_rule_ends_at_the_earliest_of_its_reasons():
+    from snapbench.design.shell.model import STRAIN_LIMIT, admissible
+
+    fold, strain = np.zeros(_V.size), np.full(_V.size, 0.3)
+    fold[10:], strain[20:] = 1.0, STRAIN_LIMIT + 0.1  # self-contact before the top, strain after
+    s = _stroke(_V, np.sin(_V), fold=fold, strain=strain)
+    a = admissible(_curve(s, snaps={"infl": [2.75]}, asym={"infl": (2, 2.2, 0.0)}), "infl")
+    assert a["end"] == "self-contact" and a["v"] == pytest.approx(0.9)

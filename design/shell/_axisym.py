@@ -194,9 +194,11 @@ def _cell_block(u, conn, dhdX, h, R, dA, V, mu, bulk, want_k, fe, ke, first, sto
 @njit(cache=True)
 def max_log_strain(u, conn, dhdX, h, R):
     """The largest principal logarithmic strain ln(lambda_max) over every quadrature point
-    (the in-plane stretches and the hoop stretch) at nodal displacements u (nnode, 2)."""
+    (the in-plane stretches and the hoop stretch) at nodal displacements u (nnode, 2), and the
+    cell where it is."""
     ncell, nqp = R.shape
     best = 0.0
+    where = 0
     f = np.empty(5)
     for e in range(ncell):
         for q in range(nqp):
@@ -205,8 +207,11 @@ def max_log_strain(u, conn, dhdX, h, R):
             tr = a * a + b * b + c * c + d * d
             det = a * d - b * c
             lam2 = 0.5 * (tr + math.sqrt(max(tr * tr - 4.0 * det * det, 0.0)))
-            best = max(best, 0.5 * math.log(lam2), math.log(max(f[4], 1e-300)))
-    return best
+            here = max(0.5 * math.log(lam2), math.log(max(f[4], 1e-300)))
+            if here > best:
+                best = here
+                where = e
+    return best, where
 
 
 @njit(cache=True)
@@ -362,9 +367,11 @@ class Compiled:
                             self.mu, self.bulk, want_k, self.fe, self.ke, get_num_threads())
         return self.energy
 
-    def max_strain(self, u_full: np.ndarray) -> float:
-        """Largest principal logarithmic strain at u_full (S4.4 quotes 0.37 for Fig. 2A)."""
-        return max_log_strain(u_full, self.conn, self.dhdX, self.h, self.R)
+    def max_strain(self, u_full: np.ndarray) -> tuple[float, np.ndarray]:
+        """Largest principal logarithmic strain at u_full (S4.4 quotes 0.37 for Fig. 2A), and
+        where: the reference (z, r) of its cell's centre, mm."""
+        best, e = max_log_strain(u_full, self.conn, self.dhdX, self.h, self.R)
+        return float(best), self.points[self.conn[e]].mean(axis=0)
 
     def internal_force(self) -> np.ndarray:
         out = np.empty(self.n)

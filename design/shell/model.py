@@ -91,6 +91,11 @@ class Curve:
     # simulate(keep_states=True): per stroke, the nodal displacements (nnode, 2) as (z, r) in
     # mm of every recorded state, in the order of the stroke's rows
     states: dict | None = None
+    # where strain_max is: (stroke "infl"/"defl", added volume mm^3, pressure kPa, and the
+    # reference z, r (mm) of its cell's centre)
+    strain_at: tuple | None = None
+    # per stroke, the added volumes (mm^3) where each of its snaps started (the folds)
+    snaps: dict = field(default_factory=dict)
 
 
 class ShellModel:
@@ -630,19 +635,21 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     ro3, G = T.ro3, T.G
     x = np.zeros(model.n)
     v0 = model.volume(x)
-    rows = {"infl": [(0.0, 0.0, 0.0, 0.0, 0.0)], "defl": []}
+    rows = {"infl": [(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)], "defl": []}
     shapes = {"infl": [model._put(x).copy()], "defl": []} if keep_states else None
     notes: list = []
 
-    strain = [0.0]
+    strain = [0.0, None]  # the cycle's peak and where (stroke, V, p, reference z, r)
 
     def row(s, name):
         u = model._put(s.x)
         if shapes is not None:
             shapes[name].append(u.copy())
-        strain[0] = max(strain[0], model._c.max_strain(u))
+        eps, at = model._c.max_strain(u)
+        if eps > strain[0]:
+            strain[0], strain[1] = eps, (name, s.v - v0, s.p, float(at[0]), float(at[1]))
         return (s.p, s.v - v0, model.apex_y(), model.energy(s.x),
-                float(model.cavity_crossings(s.x) > 0))
+                float(model.cavity_crossings(s.x) > 0), eps)
 
     kept = {"infl": [], "defl": []}  # the equilibria, for the Fourier-mode check
 
@@ -717,7 +724,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
         if len(d) >= 2 and d[-1][1] < 0 <= d[-2][1]:  # the last step overshot V = 0 a little
             a, b = d[-2], d[-1]
             f = a[1] / (a[1] - b[1])
-            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4)) + (a[4],)
+            d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4)) + (a[4], a[5])
         closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
     for v, p, sign in T.bifurcations:
         notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
@@ -733,9 +740,9 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     v_snap_down = snaps["defl"][-1] if snaps["defl"] else None  # the return to inflation: ◀
     out = {}
     for name, r in rows.items():
-        arr = np.array(r, dtype=float).reshape(-1, 5)
+        arr = np.array(r, dtype=float).reshape(-1, 6)
         out[name] = {"p": arr[:, 0], "v": arr[:, 1], "y": arr[:, 2], "u": arr[:, 3],
-                     "fold": arr[:, 4]}
+                     "fold": arr[:, 4], "strain": arr[:, 5]}
     if not np.all(np.isfinite(out["infl"]["u"])):
         # no energy evaluation (Ogden): the pressure's work, equal to it on quasi-static paths
         u0 = 0.0
@@ -747,7 +754,7 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
     return Curve(model.g, model.material, out["infl"], out["defl"], v0, v_snap_up, v_snap_down,
                  closure, time.perf_counter() - t0, T.steps, T.newton, notes,
                  jumps["infl"][0] if jumps["infl"] else None, asym, tuple(modes), strain[0],
-                 shapes)
+                 shapes, strain[1], {k: list(v) for k, v in snaps.items()})
 
 
 def _extremum(v, p, kind, floor):
@@ -805,6 +812,62 @@ def _crossing(v, p, level, start):
     return None
 
 
+# the admissible path's strain bound: Dragon Skin 30 breaks at 364 % elongation (Smooth-On's
+# data sheet), ln(4.64) = 1.53; a state strained beyond it cannot be on a real actuator's path
+STRAIN_LIMIT = 1.53
+
+
+def admissible(c: Curve, name: str) -> dict:
+    """Where stroke ``name`` ("infl", "defl") stops being admissible, and its threshold there.
+
+    The rule (issue #9, part 1; docs/shell-model.md): a state is admissible while its cavity
+    surface does not cross itself, its largest principal log strain stays within
+    ``STRAIN_LIMIT``, and (with ``Curve.modes``) it is stable against the Fourier modes
+    checked. A stroke leaves its first branch at the first fold (the first turning point in
+    volume, where its first snap started) or at the first inadmissible state, whichever comes
+    first; under pressure control it leaves at the first pressure extremum (maximum on
+    inflation, minimum on deflation) before that. Returns ``p`` (kPa: that extremum, or the
+    pressure where the branch is left), ``v`` (mm^3 added), ``end`` (what ended the window:
+    "extremum", "fold", "self-contact", "strain", "mode n=N", "end of stroke") and
+    ``where``: what ended the branch after the extremum, if anything. None values without the
+    curve's strain column (a cached curve of an older model)."""
+    d = c.infl if name == "infl" else c.defl
+    out = {"p": None, "v": None, "end": None, "where": None}
+    if "strain" not in d or d["p"].size < 3:
+        return out
+    v, p = d["v"], d["p"]
+    sign = 1.0 if name == "infl" else -1.0
+    ro3 = c.geometry.ro_mm ** 3
+    ends = []  # (row index where the state is no longer on the admissible branch, why)
+    snaps = c.snaps.get(name) or []
+    if snaps:
+        past = np.flatnonzero(sign * (v - snaps[0]) > 1e-9 * ro3)  # the row after the snap
+        if past.size:
+            ends.append((int(past[0]), "fold"))
+    for key, why, bad in (("fold", "self-contact", d["fold"] > 0.5),
+                          ("strain", "strain", d["strain"] > STRAIN_LIMIT)):
+        k = np.flatnonzero(bad)
+        if k.size:
+            ends.append((int(k[0]), why))
+    if name in c.asym:
+        n, va, _ = c.asym[name]
+        k = np.flatnonzero(sign * (v - va) >= 0)
+        if k.size:
+            ends.append((int(k[0]), f"mode n={n}"))
+    e, why = min(ends) if ends else (v.size - 1, "end of stroke")
+    window = p[:max(e, 1) + 1] if why == "end of stroke" else p[:max(e, 1)]
+    q = sign * window
+    floor = 1e-4 * c.material.g_kpa
+    for i in _peaks(q):
+        if q[i] - q[0] > floor:
+            _, vx, px = _refined(v, q, i, int(sign))
+            out.update(p=float(px), v=float(vx), end="extremum", where=why)
+            return out
+    k = window.size - 1
+    out.update(p=float(window[k]), v=float(v[k]), end=why)
+    return out
+
+
 def thresholds(c: Curve) -> dict:
     """Normalised thresholds of a simulated cycle (None where the curve lacks them).
 
@@ -832,7 +895,10 @@ def thresholds(c: Curve) -> dict:
             "stroke_pmax_over_ro", "v_pmax_over_ro3", "dy_snap_over_ro", "dv_pmax_over_ro3",
             "du_pmax_over_g_ro3", "v_pmin_over_ro3", "dv_pmin_over_ro3", "dy_pmin_over_ro",
             "du_pmin_over_g_ro3", "dpdf_pmax_ro2", "dpdf_pmin_ro2", "dy_states_over_ro",
-            "strain_max", "p_min_folded", "fold_share_defl")
+            "strain_max", "p_min_folded", "fold_share_defl", "p_max_rule_over_g",
+            "p_min_rule_over_g", "v_pmax_rule_over_ro3", "v_pmin_rule_over_ro3",
+            "rule_infl", "rule_defl", "strain_max_stroke", "strain_max_v_over_ro3",
+            "strain_max_z_over_ro", "strain_max_r_over_ro")
     if c.modes:
         keys += tuple(f"{q}_asym_{name}{unit}" for name in ("infl", "defl")
                       for q, unit in (("n", ""), ("v", "_over_ro3"), ("p", "_over_g")))
@@ -895,6 +961,17 @@ def thresholds(c: Curve) -> dict:
     if c.v_snap_defl is not None:
         out["v_min_over_ro3"] = c.v_snap_defl / ro3
     out["strain_max"] = c.strain_max
+    if c.strain_at is not None:
+        stroke, v_at, _, z_at, r_at = c.strain_at
+        out["strain_max_stroke"] = stroke
+        out["strain_max_v_over_ro3"] = v_at / ro3
+        out["strain_max_z_over_ro"], out["strain_max_r_over_ro"] = z_at / ro, r_at / ro
+    for name, key in (("infl", "max"), ("defl", "min")):
+        a = admissible(c, name)
+        if a["p"] is not None:
+            out[f"p_{key}_rule_over_g"] = a["p"] / G
+            out[f"v_p{key}_rule_over_ro3"] = a["v"] / ro3
+            out[f"rule_{name}"] = a["end"] if a["where"] is None else f"{a['end']}, then {a['where']}"
     if "fold" in fd and fd["fold"].size:
         out["fold_share_defl"] = float(np.mean(fd["fold"]))
     for name, (n, v, p) in c.asym.items():
