@@ -154,4 +154,71 @@ def test_bad_harmonics_are_refused(loaded):
         with pytest.raises(ValueError, match="harmonics"):
             CoupledModel(m, bad)
     with pytest.raises(ValueError, match="angles"):
-        CoupledModel(m, (0, 4), angles=5)
+        CoupledModel(m, (0, 1, 4), angles=5)
+
+
+# --- following a stroke off the axisymmetric path (branch.follow) --------------------------
+
+@pytest.fixture(scope="module")
+def buckled():
+    """The thin cone (39.7 deg, 0.066) at 4 across: it buckles (n = 3) on inflation well below
+    its axisymmetric maximum; the stroke followed with harmonics 0, 3, 6 (about 30 s)."""
+    from snapbench.design.shell.branch import follow
+
+    m = ShellModel(Geometry(39.7, 0.66), n_thick=4)
+    c = simulate(m, modes=(3,), keep_states=True, until="pmax")
+    return m, c, follow(m, c, "infl", harmonics=(0, 3, 6), keep_states=True)
+
+
+def test_followed_stroke_leaves_axisymmetry_where_the_mode_is_lost(buckled):
+    from snapbench.design.shell.branch import SEED
+
+    m, c, b = buckled
+    seed = SEED * m.g.ro_mm
+    n, va, _ = c.asym["infl"]
+    assert n == 3 and b.mode == 3 and b.end == "extremum"
+    assert b.seeded_at < va
+    before = b.v < va
+    # the seed holds the first state displaced by its size; until the loss the pressure is
+    # the axisymmetric path's, though the buckles already grow as the mode softens
+    assert b.amplitude[0] == pytest.approx(seed, rel=0.02)
+    early = b.v < va - 0.02 * m.g.ro_mm ** 3
+    assert early.sum() >= 2
+    p_axi = np.interp(b.v[early], c.infl["v"], c.infl["p"])
+    assert np.abs(b.p[early] - p_axi).max() < 1e-3 * np.abs(c.infl["p"]).max()
+    # the imperfection unfolds the bifurcation: close to it the pressure starts to lag
+    p_axi = np.interp(b.v[before], c.infl["v"], c.infl["p"])
+    assert np.abs(b.p[before] - p_axi).max() < 0.03 * np.abs(c.infl["p"]).max()
+    # past it, the buckles grow to a sizeable fraction of the wall
+    assert b.amplitude.max() > 0.5 * m.g.ts_mm
+    k = int(np.argmin(np.abs(b.v - b.v_threshold)))
+    assert b.amplitude[k] > 50 * seed
+    # the threshold is the traced branch's first maximum
+    assert b.p_threshold == pytest.approx(b.p.max(), rel=1e-3)
+    assert not b.bifurcations  # the seeded path is smooth: no jump onto an unstable branch
+
+
+def test_followed_states_are_equilibria_of_the_seeded_coupled_model(buckled):
+    from snapbench.design.shell.branch import SEED
+
+    m, c, b = buckled
+    C = CoupledModel(m, b.harmonics)
+    k0 = int(np.flatnonzero(c.infl["v"] == b.seeded_at)[0])
+    C.seed(3, SEED * m.g.ro_mm, c.states["infl"][k0], float(c.infl["p"][k0]))
+    force = m.material.g_kpa * m.g.ro_mm ** 2
+    for x, p, v in b.states[::10]:
+        assert np.abs(C.residual(x, p)).max() / force < 1e-7
+        assert C.volume(x) == pytest.approx(v, rel=1e-9)
+
+
+def test_follow_refuses_what_it_cannot_follow(buckled):
+    from snapbench.design.shell.branch import follow
+
+    m, c, _ = buckled
+    with pytest.raises(ValueError, match="stroke"):
+        follow(m, c, "sideways")
+    with pytest.raises(ValueError, match="does not lose stability"):
+        follow(m, c, "defl")
+    plain = simulate(m, modes=(3,), until="pmax")
+    with pytest.raises(ValueError, match="keep_states"):
+        follow(m, plain, "infl")

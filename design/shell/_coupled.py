@@ -17,9 +17,10 @@ exact at any amplitude:
          [u_phi,Z, u_phi,R, 1 + (u_r + u_phi,phi) / R]]     (rows z, r, phi; columns Z, R, Phi)
 
 and the potential is the axisymmetric model's (:mod:`._axisym`): neo-Hooke and the cell-wise
-mean dilatation, here per angle, integrated at M angles (the midpoints of [0, pi]; the
-integrand is even in phi), minus p times the cavity volume, which is integrated exactly at
-finite amplitude (a cubic in the harmonics: M > 3 k_max / 2 suffices).
+mean dilatation, here per angle, integrated at M angles: the midpoints of [0, pi / s], since
+the integrand is even in phi and repeats every 2 pi / s when every harmonic is a multiple of
+s. The potential is minus p times the cavity volume, which is integrated exactly at finite
+amplitude (a cubic in the harmonics: 2 s M > 3 k_max suffices).
 
 At zero amplitude the harmonic-0 block is the axisymmetric model and each harmonic k >= 1
 decouples with the stiffness K_k of :class:`._fourier.ModeStiffness` (tests check both, and
@@ -366,7 +367,8 @@ def cavity(X, U, path, ks, cs, sn, want_h, grad, hess):
 
 class CoupledModel:
     """A :class:`design.shell.model.ShellModel` with displacement harmonics ``harmonics``
-    (0 first) integrated at ``angles`` angles in [0, pi]; the free dofs are the axisymmetric
+    (0 first) integrated at ``angles`` angles in [0, pi / s], s the largest common divisor of
+    the harmonics k >= 1 (the pattern's symmetry); the free dofs are the axisymmetric
     model's, then each harmonic k >= 1's (those of ``ModeStiffness(model, k)``, with its
     conditions on the axis). Same interface as the model for :class:`.model._Tracer`."""
 
@@ -379,15 +381,18 @@ class CoupledModel:
         if not ks or ks[0] != 0 or len(set(ks)) != len(ks) or min(ks) < 0:
             raise ValueError("harmonics: distinct, non-negative, starting with 0")
         kmax = max(ks)
-        M = int(angles) if angles else max(4, 2 * kmax + 2)
-        if 2 * M <= 3 * kmax:
+        # harmonics that are all multiples of s repeat every 2 pi / s: the angles need only
+        # cover [0, pi / s], and M of them there integrate harmonics below 2 s M exactly
+        sym = int(np.gcd.reduce(np.array(ks[1:]))) if kmax else 1
+        M = int(angles) if angles else max(4, -(-(2 * kmax + 2) // sym))
+        if 2 * sym * M <= 3 * kmax:
             raise ValueError(f"{M} angles cannot integrate the cavity volume of harmonic "
-                             f"{kmax} exactly: at least {3 * kmax // 2 + 1}")
+                             f"{kmax} exactly: at least {3 * kmax // (2 * sym) + 1}")
         self.base, self.g, self.material = model, model.g, model.material
         c = self.c = model._c
-        self.harmonics, self.angles = ks, M
+        self.harmonics, self.angles, self.symmetry = ks, M, sym
         self.ks = np.array(ks, dtype=float)
-        phi = (np.arange(M) + 0.5) * np.pi / M
+        phi = (np.arange(M) + 0.5) * np.pi / (M * sym)
         self.cs = np.ascontiguousarray(np.cos(np.outer(phi, self.ks)))
         self.sn = np.ascontiguousarray(np.sin(np.outer(phi, self.ks)))
         nnode, ncell = c.points.shape[0], c.conn.shape[0]
@@ -500,8 +505,9 @@ class CoupledModel:
         w: K_k w = lambda w. Seeded at a stable state shortly before a bifurcation, it is a
         small imperfection in the shape of the critical mode. Returns w (the mode's dofs)."""
         Kk = self.modes[k].matrix(u_full, p)
-        lam, vec = spla.eigsh(Kk, k=1, sigma=-1e-9, which="LM")
-        w = size * vec[:, 0] / np.abs(vec[:, 0]).max()
+        lam, vec = spla.eigsh(Kk, k=1, sigma=-1e-9, which="LM", v0=np.ones(Kk.shape[0]))
+        w = vec[:, 0]
+        w = size * w / w[np.argmax(np.abs(w))]  # its largest component +size: reproducible
         self.imperfection = self.embed(np.zeros(self.base.n), {k: lam[0] * w})
         return w
 
@@ -518,7 +524,8 @@ class CoupledModel:
         return K, -g, g
 
     def linearise(self, x: np.ndarray, p: float, shift=None, force=None):
-        """The Newton system at (x, p), uncondensed (as the model's felupe backend)."""
+        """The Newton system at (x, p), uncondensed and factorised by LU (measured: qdldl's
+        LDL^T is no faster on this pattern, whose every node couples to all harmonics)."""
         from .model import _Whole
 
         return _Whole(self, x, p, shift, force)
