@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._coupled import CoupledModel
-from .model import (Curve, ShellModel, SolverError, _lowest_minimum, _peaks, _refined, _State,
-                    _Tracer)
+from .model import (Curve, ShellModel, SolverError, _lowest_minimum, _newton_step, _peaks,
+                    _refined, _State, _Tracer)
 
 SEED = 1e-3  # imperfection size / r_o (S4.2: the cap shifted by r_o / 1000)
 MAX_SNAPS = 4  # snaps a followed deflation stroke may make before it is called off
@@ -84,7 +84,7 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
     x0, p0, v0 = u0.ravel()[model.dof1], float(d["p"][k0]), float(d["v"][k0]) + curve.v0
     C.seed(n, seed * model.g.ro_mm, u0, p0)
     T = _Tracer(C, ds_volume, tol, 8)
-    s = T._rest(C.embed(x0), p0, v0)
+    s = _settle(T, C, C.embed(x0), p0, v0)
     if s is None:
         raise SolverError(f"the seeded state at V/r_o^3 = {d['v'][k0] / T.ro3:.4f} did not "
                           "converge to a stable equilibrium")
@@ -144,3 +144,20 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
                   float(d["v"][k0]), time.perf_counter() - t0, T.steps, T.newton,
                   kept if keep_states else None,
                   [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
+
+
+def _settle(T: _Tracer, C: CoupledModel, x: np.ndarray, p: float, v: float) -> _State | None:
+    """Static Newton at volume v from (x, p) in the seeded model: the equilibrium, if it
+    converges to one that is stable at fixed volume, else None."""
+    x = x.copy()
+    for _ in range(2 * T.max_iter):
+        R = C.residual(x, p)
+        if not np.all(np.isfinite(R)):
+            return None
+        c1 = C.volume() - v
+        du, dp, _, stability = _newton_step(C.linearise(x, p), T.fixed, -c1, 0.0)
+        if T._err(R, c1) < T.tol:
+            return _State(x, p, v) if stability() > 0 else None
+        x += du
+        p += dp
+    return None
