@@ -375,8 +375,9 @@ class CoupledModel:
     sign_c = 1
 
     def __init__(self, model, harmonics=(0, 1, 2, 3, 4), angles: int | None = None):
-        """``imperfection`` (attribute, free dofs, kN... in the residual's units: kPa mm^2) is
-        a dead load added to the pressure's: set it to seed a mode (:meth:`seed`)."""
+        """``angles``: default enough for the harmonics' products (at least 4). The attribute
+        ``imperfection`` (free dofs, mN = kPa mm^2, or None) is a dead load on the shell,
+        set by :meth:`seed`."""
         ks = tuple(int(k) for k in harmonics)
         if not ks or ks[0] != 0 or len(set(ks)) != len(ks) or min(ks) < 0:
             raise ValueError("harmonics: distinct, non-negative, starting with 0")

@@ -844,8 +844,7 @@ def admissible(c: Curve, name: str) -> dict:
         past = np.flatnonzero(sign * (v - snaps[0]) > 1e-9 * ro3)  # the row after the snap
         if past.size:
             ends.append((int(past[0]), "fold"))
-    for key, why, bad in (("fold", "self-contact", d["fold"] > 0.5),
-                          ("strain", "strain", d["strain"] > STRAIN_LIMIT)):
+    for why, bad in (("self-contact", d["fold"] > 0.5), ("strain", d["strain"] > STRAIN_LIMIT)):
         k = np.flatnonzero(bad)
         if k.size:
             ends.append((int(k[0]), why))
