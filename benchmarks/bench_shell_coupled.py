@@ -57,8 +57,8 @@ def one(job):
 
 
 def main() -> None:
-    with shell_pool(2) as pool:
-        results = pool.map(one, JOBS)
+    pool = shell_pool(2)
+    results = pool.map(one, JOBS)  # in order, each as soon as it and those before are done
     print("| geometry | stroke | harmonics | seed / r_o | axisym. p/G | rule p/G (ended by) "
           "| coupled p/G | paper p/G | coupled end | snaps | largest amplitude / t_s "
           "| follow s | cycle s | ratio |")
@@ -79,6 +79,7 @@ def main() -> None:
         print(f"{head} {b.p_threshold / G:.4f} | {paper:.4f} | {b.end} | "
               f"{len(b.snaps)} | {b.amplitude.max() / (ts * 10):.2f} | {b.seconds:.0f} | "
               f"{t_cycle:.0f} | {b.seconds / t_cycle:.1f}× |", flush=True)
+    pool.shutdown()
 
 
 if __name__ == "__main__":
