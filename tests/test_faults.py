@@ -155,3 +155,22 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
         r = runfile.read(out)
         assert r.status in ("aborted", "complete") and r.damage is None
         assert "resume" not in lines[-1] or r.status == "aborted"
+
+
+def test_ctrl_c_while_the_command_is_still_importing_is_one_line():
+    """SIGINT delivered at a fixed point of the CLI's own imports (when click is about to be
+    imported), not by a race against the clock: one line, status 130, no traceback."""
+    code = (
+        "import os, signal, sys\n"
+        "class Hook:\n"
+        "    def find_spec(self, name, path, target=None):\n"
+        "        if name == 'click':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "        return None\n"
+        "sys.meta_path.insert(0, Hook())\n"
+        "sys.argv = ['snapbench', 'run', 'pv', '--yes']\n"
+        "import runpy\n"
+        "runpy.run_module('snapbench.cli', run_name='__main__')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       stdin=subprocess.DEVNULL)
+    assert p.stderr == "interrupted\n" and p.returncode == 130, p.stderr[-400:]

@@ -8,13 +8,30 @@ no traceback).
 
 from __future__ import annotations
 
-import contextlib
-import importlib
 import os
-import pkgutil
+import signal
 import sys
+import threading
 
-import click
+
+def _interrupted_while_loading(signum, frame):
+    # Ctrl-C while the imports below run (about a second on a loaded machine), before main()
+    # can catch it: nothing has been opened yet, so the one line and status 130 are all
+    sys.stderr.write("interrupted\n")
+    sys.stderr.flush()
+    os._exit(130)
+
+
+_loading = (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+if _loading:
+    signal.signal(signal.SIGINT, _interrupted_while_loading)
+
+import contextlib  # noqa: E402
+import importlib  # noqa: E402
+import pkgutil  # noqa: E402
+
+import click  # noqa: E402
 
 from ..errors import InputError, one_line
 from ..instruments.base import InstrumentError
@@ -23,6 +40,8 @@ from .common import EXIT_BAD_INPUT, cli
 for _m in sorted(m.name for m in pkgutil.iter_modules(__path__)):
     if _m != "__main__":
         importlib.import_module(f"{__name__}.{_m}")
+if _loading:  # loaded: Ctrl-C is a KeyboardInterrupt again, which main() turns into one line
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def main(argv: list[str] | None = None) -> None:
