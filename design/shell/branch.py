@@ -55,14 +55,16 @@ class Branch:
 
 def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | None = None,
            seed: float = SEED, ds_volume: float = 0.05, tol: float = 1e-8,
-           max_steps: int = 600, keep_states: bool = False) -> Branch:
+           max_steps: int = 600, keep_states: bool = False, cycle: bool = False):
     """Trace ``stroke`` ("infl", "defl") of ``curve`` (from ``simulate(model, modes=...,
     keep_states=True)``) off the axisymmetric path where it loses stability to a mode.
     Inflation: to its first pressure maximum (and 5 % of the stroke's pressure range past
     it) or to where it turns in volume; p_max is that maximum. Deflation: through its snaps
     (each simulated as :meth:`.model._Tracer.snap` does, landing on a stable equilibrium, at
     most ``MAX_SNAPS``) to the stroke's end; p_min is its lowest minimum before its last
-    snap. ``harmonics``: default 0, n, 2n, 3n for mode n."""
+    snap. ``harmonics``: default 0, n, 2n, 3n for mode n. ``cycle`` (inflation only):
+    inflation goes on through its snaps to the end of the axisymmetric stroke, and deflation
+    is traced from there in the coupled model as well; returns (inflation, deflation)."""
     if stroke not in ("infl", "defl"):
         raise ValueError(f"stroke {stroke!r}: infl or defl")
     if curve.states is None:
@@ -70,6 +72,8 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
     if stroke not in curve.asym:
         raise ValueError(f"the {stroke} stroke does not lose stability to a mode "
                          f"(modes checked: {curve.modes or 'none'})")
+    if cycle and stroke != "infl":
+        raise ValueError("cycle=True follows a cycle from its inflation stroke")
     t0 = time.perf_counter()
     n, va, _ = curve.asym[stroke]
     d = curve.infl if stroke == "infl" else curve.defl
@@ -78,7 +82,7 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
     # that Newton from the seeded state is ill-conditioned
     before = np.flatnonzero(sign * (va - d["v"]) >= LEAD * model.g.ro_mm ** 3)
     k0 = int(before[-1]) if before.size else 0
-    hs = harmonics or (0, n, 2 * n, 3 * n)
+    hs = tuple(harmonics or (0, n, 2 * n, 3 * n))
     C = CoupledModel(model, hs)
     u0 = curve.states[stroke][k0]
     x0, p0, v0 = u0.ravel()[model.dof1], float(d["p"][k0]), float(d["v"][k0]) + curve.v0
@@ -88,9 +92,38 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
     if s is None:
         raise SolverError(f"the seeded state at V/r_o^3 = {d['v'][k0] / T.ro3:.4f} did not "
                           "converge to a stable equilibrium")
-    vs, ps, amp, kept = [s.v - curve.v0], [s.p], [C.amplitude(s.x)], []
     span = max(float(np.ptp(d["p"])), 1e-3 * T.G)
     end_v = float(d["v"][-1])  # the axisymmetric stroke's last volume
+
+    def done(st: _State, ps: list) -> bool:
+        if sign * (st.v - curve.v0 - end_v) >= 0:
+            return True
+        q = sign * np.asarray(ps)
+        # inflation alone ends past its first maximum; deflation and a cycle go to the end
+        return stroke == "infl" and not cycle and q.size > 3 and q.max() - q[-1] > 0.05 * span
+
+    b, s = _stroke(T, C, s, curve, stroke, int(n), hs, done, through=stroke == "defl" or cycle,
+                   max_steps=max_steps, keep_states=keep_states)
+    b.seeded_at, b.seconds = float(d["v"][k0]), time.perf_counter() - t0
+    if not cycle:
+        return b
+    t1 = time.perf_counter()
+    T.bifurcations = []
+    deflation, _ = _stroke(T, C, s, curve, "defl", int(n), hs,
+                           lambda st, ps: st.v - curve.v0 <= 0.0, through=True,
+                           max_steps=max_steps, keep_states=keep_states)
+    deflation.seconds = time.perf_counter() - t1
+    return b, deflation
+
+
+def _stroke(T: _Tracer, C: CoupledModel, s: _State, curve: Curve, stroke: str, n: int,
+            hs: tuple, done, *, through: bool, max_steps: int, keep_states: bool):
+    """Trace from s in the stroke's direction until done(state, pressures so far), through
+    the stroke's snaps if ``through``; read its threshold. Returns (Branch, last state)."""
+    sign = 1.0 if stroke == "infl" else -1.0
+    steps0, newton0 = T.steps, T.newton
+    vs, ps, amp, kept, snaps = [s.v - curve.v0], [s.p], [C.amplitude(s.x)], [], []
+    start = s.v - curve.v0
 
     def record(st: _State):
         vs.append(st.v - curve.v0)
@@ -99,33 +132,25 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
         if keep_states:
             kept.append((st.x.copy(), st.p, st.v))
 
-    def stop(st: _State, tan) -> bool:
-        q = sign * np.asarray(ps)
-        beyond = sign * (st.v - curve.v0 - end_v) >= 0
-        if stroke == "defl":
-            return beyond  # followed through its snaps to the stroke's end
-        return beyond or (q.size > 3 and q.max() - q[-1] > 0.05 * span)
-
-    snaps: list = []  # (added volume, p) where each snap of the traced stroke started
     event = None
     while True:
         tan = T.tangent(s, sign)
-        s, tan, event = T.segment(s, tan, stop, max_steps, record)
-        if event is None or stroke == "infl" or len(snaps) >= MAX_SNAPS:
+        s, tan, event = T.segment(s, tan, lambda st, t: done(st, ps), max_steps, record)
+        if event is None or not through or len(snaps) >= MAX_SNAPS:
             break
-        # deflation goes on: the snap lands on a stable equilibrium (stable in every
-        # harmonic traced) and the stroke continues from there, as the experiment's does
+        # the snap lands on a stable equilibrium (stable in every harmonic traced) and the
+        # stroke goes on from there, as the experiment's does
         snaps.append((s.v - curve.v0, s.p))
         s = T.snap(s, sign * 0.02 * T.ro3)
         record(s)
     v, p = np.array(vs), np.array(ps)
-    q = sign * p
     p_t = v_t = None
     end = {"turn": "turn", "stuck": "stuck"}.get(event, "end of stroke")
     if stroke == "infl":
+        q = p
         for i in _peaks(q):
             if q[i] - q[0] > 1e-4 * T.G:
-                _, v_t, p_t = _refined(v, q, i, int(sign))
+                _, v_t, p_t = _refined(v, q, i, 1)
                 end = "extremum"
                 break
     else:
@@ -136,14 +161,13 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
             _, v_t, p_t = low
             end = "extremum"
         elif snaps:
-            v_t, p_t = snaps[-1]
-            end = "snap"
+            (v_t, p_t), end = snaps[-1], "snap"
     if p_t is None:
         p_t, v_t = float(p[-1]), float(v[-1])
-    return Branch(stroke, int(n), tuple(hs), v, p, np.array(amp), float(p_t), float(v_t), end,
-                  float(d["v"][k0]), time.perf_counter() - t0, T.steps, T.newton,
-                  kept if keep_states else None,
-                  [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
+    b = Branch(stroke, n, hs, v, p, np.array(amp), float(p_t), float(v_t), end, float(start),
+               0.0, T.steps - steps0, T.newton - newton0, kept if keep_states else None,
+               [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
+    return b, s
 
 
 def _settle(T: _Tracer, C: CoupledModel, x: np.ndarray, p: float, v: float) -> _State | None:
