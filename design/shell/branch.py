@@ -67,13 +67,13 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
     is traced from there in the coupled model as well; returns (inflation, deflation)."""
     if stroke not in ("infl", "defl"):
         raise ValueError(f"stroke {stroke!r}: infl or defl")
+    if cycle and stroke != "infl":
+        raise ValueError("cycle=True follows a cycle from its inflation stroke")
     if curve.states is None:
         raise ValueError("follow() needs the states: simulate(..., keep_states=True)")
     if stroke not in curve.asym:
         raise ValueError(f"the {stroke} stroke does not lose stability to a mode "
                          f"(modes checked: {curve.modes or 'none'})")
-    if cycle and stroke != "infl":
-        raise ValueError("cycle=True follows a cycle from its inflation stroke")
     t0 = time.perf_counter()
     n, va, _ = curve.asym[stroke]
     d = curve.infl if stroke == "infl" else curve.defl
