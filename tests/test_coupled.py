@@ -219,8 +219,6 @@ def test_follow_refuses_what_it_cannot_follow(buckled):
         follow(m, c, "sideways")
     with pytest.raises(ValueError, match="does not lose stability"):
         follow(m, c, "defl")
-    with pytest.raises(ValueError, match="cycle"):
-        follow(m, c, "defl", cycle=True)
     plain = simulate(m, modes=(3,), until="pmax")
     with pytest.raises(ValueError, match="keep_states"):
         follow(m, plain, "infl")

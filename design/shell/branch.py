@@ -55,20 +55,16 @@ class Branch:
 
 def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | None = None,
            seed: float = SEED, ds_volume: float = 0.05, tol: float = 1e-8,
-           max_steps: int = 600, keep_states: bool = False, cycle: bool = False):
+           max_steps: int = 600, keep_states: bool = False) -> Branch:
     """Trace ``stroke`` ("infl", "defl") of ``curve`` (from ``simulate(model, modes=...,
     keep_states=True)``) off the axisymmetric path where it loses stability to a mode.
     Inflation: to its first pressure maximum (and 5 % of the stroke's pressure range past
     it) or to where it turns in volume; p_max is that maximum. Deflation: through its snaps
     (each simulated as :meth:`.model._Tracer.snap` does, landing on a stable equilibrium, at
     most ``MAX_SNAPS``) to the stroke's end; p_min is its lowest minimum before its last
-    snap. ``harmonics``: default 0, n, 2n, 3n for mode n. ``cycle`` (inflation only):
-    inflation goes on through its snaps to the end of the axisymmetric stroke, and deflation
-    is traced from there in the coupled model as well; returns (inflation, deflation)."""
+    snap. ``harmonics``: default 0, n, 2n, 3n for mode n."""
     if stroke not in ("infl", "defl"):
         raise ValueError(f"stroke {stroke!r}: infl or defl")
-    if cycle and stroke != "infl":
-        raise ValueError("cycle=True follows a cycle from its inflation stroke")
     if curve.states is None:
         raise ValueError("follow() needs the states: simulate(..., keep_states=True)")
     if stroke not in curve.asym:
@@ -99,27 +95,20 @@ def follow(model: ShellModel, curve: Curve, stroke: str, *, harmonics: tuple | N
         if sign * (st.v - curve.v0 - end_v) >= 0:
             return True
         q = sign * np.asarray(ps)
-        # inflation alone ends past its first maximum; deflation and a cycle go to the end
-        return stroke == "infl" and not cycle and q.size > 3 and q.max() - q[-1] > 0.05 * span
+        # inflation ends past its first maximum; deflation goes on to the stroke's end
+        return stroke == "infl" and q.size > 3 and q.max() - q[-1] > 0.05 * span
 
-    b, s = _stroke(T, C, s, curve, stroke, int(n), hs, done, through=stroke == "defl" or cycle,
-                   max_steps=max_steps, keep_states=keep_states)
+    b = _stroke(T, C, s, curve, stroke, int(n), hs, done, through=stroke == "defl",
+                max_steps=max_steps, keep_states=keep_states)
     b.seeded_at, b.seconds = float(d["v"][k0]), time.perf_counter() - t0
-    if not cycle:
-        return b
-    t1 = time.perf_counter()
-    T.bifurcations = []
-    deflation, _ = _stroke(T, C, s, curve, "defl", int(n), hs,
-                           lambda st, ps: st.v - curve.v0 <= 0.0, through=True,
-                           max_steps=max_steps, keep_states=keep_states)
-    deflation.seconds = time.perf_counter() - t1
-    return b, deflation
+    return b
 
 
 def _stroke(T: _Tracer, C: CoupledModel, s: _State, curve: Curve, stroke: str, n: int,
             hs: tuple, done, *, through: bool, max_steps: int, keep_states: bool):
     """Trace from s in the stroke's direction until done(state, pressures so far), through
-    the stroke's snaps if ``through``; read its threshold. Returns (Branch, last state)."""
+    the stroke's snaps if ``through``; read its threshold (the Branch's timing is the
+    caller's)."""
     sign = 1.0 if stroke == "infl" else -1.0
     steps0, newton0 = T.steps, T.newton
     vs, ps, amp, kept, snaps = [s.v - curve.v0], [s.p], [C.amplitude(s.x)], [], []
@@ -167,7 +156,7 @@ def _stroke(T: _Tracer, C: CoupledModel, s: _State, curve: Curve, stroke: str, n
     b = Branch(stroke, n, hs, v, p, np.array(amp), float(p_t), float(v_t), end, float(start),
                0.0, T.steps - steps0, T.newton - newton0, kept if keep_states else None,
                [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
-    return b, s
+    return b
 
 
 def _settle(T: _Tracer, C: CoupledModel, x: np.ndarray, p: float, v: float) -> _State | None:
