@@ -4,12 +4,14 @@ Where a stroke of the axisymmetric cycle loses stability to a Fourier mode n bef
 pressure extremum (:func:`.model.admissible` ends it with "mode n=N"), a real shell leaves the
 axisymmetric branch there. :func:`follow` traces the branch it takes instead, in the coupled
 model (:mod:`._coupled`) with the harmonics 0, n, 2n, ..., from the last recorded state
-at least ``LEAD`` r_o^3 before the loss. The bifurcation is unfolded by a small imperfection in the critical mode's
-shape (a dead load, :meth:`._coupled.CoupledModel.seed`, of size ``SEED`` = r_o / 1000, the
+at least ``LEAD`` r_o^3 before the loss. The bifurcation is unfolded by a small imperfection
+in the critical mode's shape (a dead load, :meth:`._coupled.CoupledModel.seed`, of size ``SEED`` = r_o / 1000, the
 paper's cap shift of S4.2), so that the continuation follows a smooth path rather than
-switching branches at a singular point. The stroke's threshold is read off the
-traced branch by the rule of :func:`.model.admissible`: its first pressure extremum, or the
-pressure where the branch ends (a turn in volume: a snap).
+switching branches at a singular point. The thresholds are read off the traced branch as
+the axisymmetric model reads its own: p_max the first pressure maximum of inflation, p_min
+the lowest minimum of deflation before its last snap (deflation is followed through its
+snaps, at most ``MAX_SNAPS``; where the limit ends it, whether it had come back to the
+inflation branch is not checked).
 """
 
 from __future__ import annotations
