@@ -135,6 +135,12 @@ def test_a_board_that_does_not_answer(tmp_path):
         os.close(slave)
 
 
+def _sigint_as_at_a_terminal():
+    # a shell starts background jobs with SIGINT ignored, and a child inherits that (CI run
+    # as `./.ci/run &` does): the tests of Ctrl-C start their command as a terminal would
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("delay", [0.4, 0.9, 1.4, 2.5])
 def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
     """Ctrl-C while importing, connecting, preparing or measuring: one line, no traceback,
@@ -142,7 +148,7 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
     out = tmp_path / "r.h5"
     proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+                            stdin=subprocess.DEVNULL, preexec_fn=_sigint_as_at_a_terminal)
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -157,20 +163,22 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
         assert "resume" not in lines[-1] or r.status == "aborted"
 
 
-def test_ctrl_c_while_the_command_is_still_importing_is_one_line():
-    """SIGINT delivered at a fixed point of the CLI's own imports (when click is about to be
-    imported), not by a race against the clock: one line, status 130, no traceback."""
+def test_ctrl_c_while_the_command_is_still_importing_is_one_line(tmp_path):
+    """SIGINT delivered at a fixed point of the CLI's own imports (when its first submodule
+    is about to be imported), not by a race against the clock: one line, status 130, no
+    traceback."""
     code = (
         "import os, signal, sys\n"
         "class Hook:\n"
         "    def find_spec(self, name, path, target=None):\n"
-        "        if name == 'click':\n"
+        "        if name == 'snapbench.cli.common':\n"
         "            os.kill(os.getpid(), signal.SIGINT)\n"
         "        return None\n"
         "sys.meta_path.insert(0, Hook())\n"
-        "sys.argv = ['snapbench', 'run', 'pv', '--yes']\n"
+        "sys.argv = ['snapbench', 'run', 'pv', '--out', 'never.h5', '--yes']\n"
         "import runpy\n"
         "runpy.run_module('snapbench.cli', run_name='__main__')\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       stdin=subprocess.DEVNULL)
+                       stdin=subprocess.DEVNULL, preexec_fn=_sigint_as_at_a_terminal,
+                       cwd=tmp_path)
     assert p.stderr == "interrupted\n" and p.returncode == 130, p.stderr[-400:]
