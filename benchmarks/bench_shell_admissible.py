@@ -15,14 +15,10 @@ from __future__ import annotations
 import time
 import warnings
 
+from bench_shell_published import PUBLISHED  # (theta_s, t_s/r_o, p_max/G, p_min/G)
+
 from snapbench.design.shell.study import shell_pool
 
-PUBLISHED = [  # (theta_s, t_s/r_o, p_max/G, p_min/G)
-    (46.0, 0.144, 0.0507, 0.0163),
-    (37.8, 0.118, 0.024, 0.012),
-    (39.7, 0.066, 0.0090, 0.0),
-    (50.5, 0.111, 0.0356, 0.0),
-]
 
 
 def one(job):

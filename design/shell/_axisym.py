@@ -25,6 +25,9 @@ from numba import get_num_threads, njit, prange
 # Gauss-Legendre on [-1, 1], 3 points: exact for the cavity-volume integrand (degree 5)
 _XI = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
 _WXI = np.array([5 / 9, 8 / 9, 5 / 9])
+# a quadratic edge's shape functions (nodes at -1, 0, 1) and their derivatives at those points
+_EDGE_N = np.array([[x * (x - 1.0) / 2.0, 1.0 - x * x, x * (x + 1.0) / 2.0] for x in _XI])
+_EDGE_DN = np.array([[x - 0.5, -2.0 * x, x + 0.5] for x in _XI])
 
 
 # inlined: as a call per quadrature point it cost cells() 8 %
@@ -225,8 +228,6 @@ def cavity(x, path, want_h, grad, hess):
         grad[i, 0] = 0.0
         grad[i, 1] = 0.0
     vol = 0.0
-    N = np.empty(3)
-    dN = np.empty(3)
     for k in range(npath // 2):
         i0 = 2 * k
         z0, z1, z2 = x[path[i0], 0], x[path[i0 + 1], 0], x[path[i0 + 2], 0]
@@ -236,14 +237,9 @@ def cavity(x, path, want_h, grad, hess):
                 for j in range(6):
                     hess[k, i, j] = 0.0
         for q in range(3):
-            xi = _XI[q]
             w = _WXI[q] * math.pi
-            N[0] = xi * (xi - 1.0) / 2.0
-            N[1] = 1.0 - xi * xi
-            N[2] = xi * (xi + 1.0) / 2.0
-            dN[0] = xi - 0.5
-            dN[1] = -2.0 * xi
-            dN[2] = xi + 0.5
+            N = _EDGE_N[q]
+            dN = _EDGE_DN[q]
             r = N[0] * r0 + N[1] * r1 + N[2] * r2
             dz = dN[0] * z0 + dN[1] * z1 + dN[2] * z2
             vol += w * r * r * dz

@@ -41,7 +41,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numba import njit, prange
 
-from ._axisym import _WXI, _XI, _pattern, scatter
+from ._axisym import _EDGE_DN, _EDGE_N, _WXI, _pattern, scatter
 from ._fourier import ModeStiffness
 
 
@@ -253,8 +253,6 @@ def cavity(X, U, path, ks, cs, sn, want_h, grad, hess):
             for c in range(3):
                 grad[i, ih, c] = 0.0
     nloc = 9 * nh
-    N = np.empty(3)
-    dN = np.empty(3)
     y = np.empty(8)
     d = np.empty(8)
     H = np.empty((8, 8))
@@ -268,13 +266,8 @@ def cavity(X, U, path, ks, cs, sn, want_h, grad, hess):
                 for j in range(nloc):
                     hess[ed, i, j] = 0.0
         for qq in range(3):
-            xi = _XI[qq]
-            N[0] = xi * (xi - 1.0) / 2.0
-            N[1] = 1.0 - xi * xi
-            N[2] = xi * (xi + 1.0) / 2.0
-            dN[0] = xi - 0.5
-            dN[1] = -2.0 * xi
-            dN[2] = xi + 0.5
+            N = _EDGE_N[qq]
+            dN = _EDGE_DN[qq]
             for ja in range(M):
                 wt = _WXI[qq] * 2.0 * math.pi / M
                 # fields: rho, rho_s, rho_phi, z_s, z_phi, w, w_s, w_phi

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numba import njit
 
-from ._axisym import _WXI, _XI, _pattern, gradient, material_hessian, scatter
+from ._axisym import _EDGE_DN, _EDGE_N, _WXI, _pattern, gradient, material_hessian, scatter
 
 
 @njit(cache=True)
@@ -145,22 +145,15 @@ def mode_cavity(x, path, nm, hess):
     d2V = pi int [2 r A B' + z' (A^2 + 2 n A C + C^2) - 2 n r' B C] ds, after integrating
     r B A' by parts (r A B vanishes at both ends: clamped, and on the axis). For n = 0 this
     is half the Hessian of the axisymmetric pi int r^2 dz."""
-    N = np.empty(3)
-    dN = np.empty(3)
     for k in range(path.size // 2):
         i0 = 2 * k
         for i in range(9):
             for j in range(9):
                 hess[k, i, j] = 0.0
         for q in range(3):
-            xi = _XI[q]
             w = _WXI[q] * np.pi
-            N[0] = xi * (xi - 1.0) / 2.0
-            N[1] = 1.0 - xi * xi
-            N[2] = xi * (xi + 1.0) / 2.0
-            dN[0] = xi - 0.5
-            dN[1] = -2.0 * xi
-            dN[2] = xi + 0.5
+            N = _EDGE_N[q]
+            dN = _EDGE_DN[q]
             r = 0.0
             rs = 0.0
             zs = 0.0
