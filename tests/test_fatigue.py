@@ -185,33 +185,54 @@ KILL_CAMPAIGN = ["--cycles", "600", "--schedule", "300", "--recovery", "2h",
                  "--checkpoint-cycles", "300"]
 
 
-def _where(out) -> tuple[dict, int]:
-    """(the last seal's state, cycle rows) as a SWMR reader sees the file now."""
+def _where(out) -> tuple[dict, int, int]:
+    """(the last seal's state, cycle rows, attempts begun) as a SWMR reader sees the file."""
     try:
         with h5py.File(out, "r", swmr=True) as f:
-            f["seals"].refresh()
-            f["cycles"].refresh()
+            for name in ("seals", "cycles", "events"):
+                f[name].refresh()
             seals = f["seals"][:]
             state = json.loads(bytes(seals[-1]["state"]).decode()) if seals.size else {}
-            return state, int(f["cycles"].shape[0])
+            attempts = int(np.count_nonzero(f["events"].fields("kind")[:] == b"attempt"))
+            return state, int(f["cycles"].shape[0]), attempts
     except (OSError, KeyError, ValueError, RuntimeError):
-        return {}, 0
+        return {}, 0, 0
+
+
+SLICE_S = 0.005  # the writer runs this long between two looks at its file
+
+
+def _stopped(pid: int) -> bool:
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0] in ("T", "t", "Z")
 
 
 def _kill_when(args, out, hit, timeout_s=300.0):
-    """Start the CLI and SIGKILL it once ``hit(state, cycle_rows)``; "killed" or its exit."""
+    """Start the CLI and SIGKILL it once ``hit(state, cycle_rows)`` holds of a file this
+    attempt has begun writing; "killed" or its exit status.
+
+    The loading runs ~5,000 cycles per wall second on the simulated rig, faster than a poll
+    can follow, so the writer runs in slices of ``SLICE_S`` and the file is read while it is
+    stopped (SIGSTOP): the kill lands at the state ``hit`` saw, never a stage later."""
+    attempts0 = _where(out)[2] if out.exists() else 0
     proc = subprocess.Popen(CLI + args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             stdin=subprocess.DEVNULL)
     deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline:
+            os.kill(proc.pid, signal.SIGCONT)
+            time.sleep(SLICE_S)
+            os.kill(proc.pid, signal.SIGSTOP)
+            while not _stopped(proc.pid):
+                time.sleep(0.0005)
             if proc.poll() is not None:
                 return proc.returncode
-            if out.exists() and hit(*_where(out)):
-                os.kill(proc.pid, signal.SIGKILL)
-                proc.wait(30)
-                return "killed"
-            time.sleep(0.01)
+            if out.exists():
+                state, rows, attempts = _where(out)
+                if attempts > attempts0 and hit(state, rows):
+                    os.kill(proc.pid, signal.SIGKILL)
+                    proc.wait(30)
+                    return "killed"
         raise TimeoutError(args)
     finally:
         if proc.poll() is None:
@@ -220,11 +241,13 @@ def _kill_when(args, out, hit, timeout_s=300.0):
 
 
 def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
-    seed = int.from_bytes(os.urandom(4), "little")
+    # a failure names its seed; SNAPBENCH_KILL_SEED=... repeats it
+    seed = int(os.environ.get("SNAPBENCH_KILL_SEED") or int.from_bytes(os.urandom(4), "little"))
     rng = random.Random(seed)
-    k1 = rng.randrange(20, 280)  # loading cycles logged in the first loading stage
+    # 50 cycles short of a stage's end: a 5 ms slice logs ~25 of them
+    k1 = rng.randrange(20, 250)  # loading cycles logged in the first loading stage
     pv = 5 + rng.randrange(1, 4)  # PV cycles done when the characterisation at 300 is killed
-    k2 = 300 + rng.randrange(10, 280)
+    k2 = 300 + rng.randrange(10, 250)
     stages = [
         ("loading", lambda s, n: n >= k1),
         ("recovery wait", lambda s, n: s.get("phase") == "recover" and s.get("char") == 1),
@@ -235,17 +258,24 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     out = tmp_path / "fat.h5"
     args = ["run", "fatigue", "--rig", "sim", "--out", str(out), "--yes",
             "--sim-actuator", SPEC, *KILL_CAMPAIGN]
+    landed = {  # what the file must show after each kill: the stage it was meant for
+        "loading": lambda s, n: k1 <= n < 300,
+        "recovery wait": lambda s, n: s.get("phase") == "recover" and n == 300,
+        "characterisation": lambda s, n: s.get("phase") == "measure" and s.get("char") == 1,
+        "second loading": lambda s, n: k2 <= n < 600,
+    }
     seen = []
     for name, hit in stages:
         assert _kill_when(args, out, hit) == "killed", (name, seed)
-        state, rows = _where(out)
+        state, rows, _ = _where(out)
         seen.append((name, state.get("phase"), rows))
+        assert landed[name](state, rows), (seed, seen)
         args = ["run", "fatigue", "--resume", str(out), "--yes"]
     p = run(*args, "--json")
     assert p.returncode == 0, (p.stderr, seed, seen)
     res = json.loads(p.stdout)
     r = runfile.read(out)
-    assert r.attempts == 5 and not r.damage, (seed, seen, [e["data"] for e in r.events if e["kind"] == "attempt"])
+    assert r.attempts == 5 and not r.damage, (seed, seen)
     # every cycle once, in order, each one reached its plateaus
     assert np.array_equal(r.cycles["cycle"], np.arange(600)), (seed, seen)
     assert np.all(np.diff(r.cycles["t_s"]) > 0) and np.all(r.cycles["reached"] == 1)
