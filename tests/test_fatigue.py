@@ -180,9 +180,11 @@ def test_resume_refuses_a_run_of_another_kind(tmp_path):
 # --- crash and resume ---------------------------------------------------------------------
 
 # one checkpoint per loading stage: a kill in a stage finds cycles logged after its last seal
-# (the writer flushes every 50 ms), which a resume must keep
-KILL_CAMPAIGN = ["--cycles", "600", "--schedule", "300", "--recovery", "2h",
-                 "--checkpoint-cycles", "300"]
+# (the writer flushes every 50 ms), which a resume must keep. The simulated loading runs
+# ~20,000 cycles per CPU second, so a stage is long enough for the kill to find it
+STAGE = 3000
+KILL_CAMPAIGN = ["--cycles", str(2 * STAGE), "--schedule", str(STAGE), "--recovery", "2h",
+                 "--checkpoint-cycles", str(STAGE)]
 
 
 def _where(out) -> tuple[dict, int, int]:
@@ -199,7 +201,19 @@ def _where(out) -> tuple[dict, int, int]:
         return {}, 0, 0
 
 
-SLICE_S = 0.005  # the writer runs this long between two looks at its file
+SLICE_S = 0.005  # CPU time the writer runs between two looks at its file
+
+
+def _cpu_s(pid: int) -> float:
+    """CPU time the process's threads have run (s), to the nanosecond."""
+    total = 0
+    for task in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{task}/schedstat") as f:
+                total += int(f.read().split()[0])
+        except (FileNotFoundError, ProcessLookupError):
+            pass  # a thread that has just ended
+    return total * 1e-9
 
 
 def _stopped(pid: int) -> bool:
@@ -212,16 +226,20 @@ def _kill_when(args, out, hit, timeout_s=300.0):
     attempt has begun writing; "killed" or its exit status.
 
     The loading runs ~5,000 cycles per wall second on the simulated rig, faster than a poll
-    can follow, so the writer runs in slices of ``SLICE_S`` and the file is read while it is
-    stopped (SIGSTOP): the kill lands at the state ``hit`` saw, never a stage later."""
+    can follow, so the writer runs in slices of ``SLICE_S`` of its own CPU time (not wall
+    time, which a loaded machine stretches) and the file is read while it is stopped
+    (SIGSTOP): the kill lands at the state ``hit`` saw, never a stage later."""
     attempts0 = _where(out)[2] if out.exists() else 0
     proc = subprocess.Popen(CLI + args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             stdin=subprocess.DEVNULL)
     deadline = time.monotonic() + timeout_s
     try:
         while time.monotonic() < deadline:
+            budget, wall = _cpu_s(proc.pid) + SLICE_S, time.monotonic() + 0.5
             os.kill(proc.pid, signal.SIGCONT)
-            time.sleep(SLICE_S)
+            while _cpu_s(proc.pid) < budget and proc.poll() is None \
+                    and time.monotonic() < wall:  # (a writer that waits uses no CPU)
+                time.sleep(0.0005)
             os.kill(proc.pid, signal.SIGSTOP)
             while not _stopped(proc.pid):
                 time.sleep(0.0005)
@@ -244,10 +262,10 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     # a failure names its seed; SNAPBENCH_KILL_SEED=... repeats it
     seed = int(os.environ.get("SNAPBENCH_KILL_SEED") or int.from_bytes(os.urandom(4), "little"))
     rng = random.Random(seed)
-    # 50 cycles short of a stage's end: a 5 ms slice logs ~25 of them
-    k1 = rng.randrange(20, 250)  # loading cycles logged in the first loading stage
-    pv = 5 + rng.randrange(1, 4)  # PV cycles done when the characterisation at 300 is killed
-    k2 = 300 + rng.randrange(10, 250)
+    # 500 cycles short of a stage's end: a 5 ms slice logs ~100 of them
+    k1 = rng.randrange(20, STAGE - 500)  # loading cycles logged in the first loading stage
+    pv = 5 + rng.randrange(1, 4)  # PV cycles done when the second characterisation is killed
+    k2 = STAGE + rng.randrange(10, STAGE - 500)
     stages = [
         ("loading", lambda s, n: n >= k1),
         ("recovery wait", lambda s, n: s.get("phase") == "recover" and s.get("char") == 1),
@@ -259,10 +277,10 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     args = ["run", "fatigue", "--rig", "sim", "--out", str(out), "--yes",
             "--sim-actuator", SPEC, *KILL_CAMPAIGN]
     landed = {  # what the file must show after each kill: the stage it was meant for
-        "loading": lambda s, n: k1 <= n < 300,
-        "recovery wait": lambda s, n: s.get("phase") == "recover" and n == 300,
+        "loading": lambda s, n: k1 <= n < STAGE,
+        "recovery wait": lambda s, n: s.get("phase") == "recover" and n == STAGE,
         "characterisation": lambda s, n: s.get("phase") == "measure" and s.get("char") == 1,
-        "second loading": lambda s, n: k2 <= n < 600,
+        "second loading": lambda s, n: k2 <= n < 2 * STAGE,
     }
     seen = []
     for name, hit in stages:
@@ -277,9 +295,9 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     r = runfile.read(out)
     assert r.attempts == 5 and not r.damage, (seed, seen)
     # every cycle once, in order, each one reached its plateaus
-    assert np.array_equal(r.cycles["cycle"], np.arange(600)), (seed, seen)
+    assert np.array_equal(r.cycles["cycle"], np.arange(2 * STAGE)), (seed, seen)
     assert np.all(np.diff(r.cycles["t_s"]) > 0) and np.all(r.cycles["reached"] == 1)
-    assert res["cycles_completed"] == 600 and res["stopped"] is None
+    assert res["cycles_completed"] == 2 * STAGE and res["stopped"] is None
     # no cycle a crash image holds (sealed or not) was lost or logged again: each image's
     # summaries are the final file's, row for row
     images = sorted(tmp_path.glob("fat.crashed*.h5"))
@@ -292,7 +310,7 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
     assert unsealed > 0  # the kills in loading did find unsealed cycles
     # every characterisation, and their thresholds those of the model (as in the first test)
     chars = res["characterisations"]
-    assert [c["cycle"] for c in chars] == [0, 300, 600]
+    assert [c["cycle"] for c in chars] == [0, STAGE, 2 * STAGE]
     assert [c["cycles_measured"] for c in chars] == [5, 5, 5]
     ratio = drift_ratio(r, res)
     y = np.array([c["p_max_kpa"] for c in chars])
@@ -303,7 +321,7 @@ def test_a_campaign_killed_in_every_stage_loses_and_repeats_no_cycle(tmp_path):
            and s["state"].get("char") == 1]
     until = rec[0]["state"]["until"]
     first_pv = next(e["t_s"] for e in r.events if e["kind"] == "segment"
-                    and e["data"].get("loading_cycles") == 300)
+                    and e["data"].get("loading_cycles") == STAGE)
     assert first_pv >= until - 1e-6
 
 
