@@ -412,55 +412,6 @@ def test_folds_that_cross_the_cavity_surface_are_flagged(theta, ts, folded):
     assert (r["fold_share_defl"] > 0.5) is folded
 
 
-def _overlapping(model, k, j, depth):
-    """Nodal displacements that push cavity node k of ``model.contact`` ``depth`` (mm) through
-    the middle of segment j, all else at rest."""
-    sc = model.contact
-    a, b = sc.X[j], sc.X[j + 1]
-    d = (b - a) / np.linalg.norm(b - a)
-    target = 0.5 * (a + b) - depth * np.array([-d[1], d[0]])  # behind it: the solid side
-    u = np.zeros_like(model.u.values)
-    u[sc.path[k]] = (target - sc.X[k])[::-1]  # nodal displacements are (z, r)
-    return u
-
-
-def test_self_contact_is_the_derivative_of_its_energy_and_pushes_an_overlap_apart():
-    model = ShellModel(Geometry(46, 1.44), n_thick=1, contact=True)
-    plain = ShellModel(Geometry(46, 1.44), n_thick=1)
-    sc = model.contact
-    E, f, _ = sc.evaluate(np.zeros_like(model.u.values), False)
-    assert sc.active == 0 and E == 0 and not f.any()  # the reference state is free of contact
-    m = sc.X.shape[0]
-    k, j = m // 2, m // 2 + 6  # a cone node through a segment further along the surface
-    u = _overlapping(model, k, j, 0.003 * model.g.ts_mm)
-    E, f, K = sc.evaluate(u, True)
-    assert sc.active >= 1 and E > 0
-    n = np.array([-(sc.X[j + 1] - sc.X[j])[1], (sc.X[j + 1] - sc.X[j])[0]])
-    assert f[sc.dofs[k]] @ n < 0  # the contact force (-f) pushes the node to the cavity side
-    rng = np.random.default_rng(3)
-    dx = rng.normal(0, 1, model.n)
-    e = 1e-7
-    x = u.ravel()[model.dof1]
-    full = model._put
-    Ep, fp, _ = sc.evaluate(full(x + e * dx).copy(), False)
-    Em, fm, _ = sc.evaluate(full(x - e * dx).copy(), False)
-    assert (Ep - Em) / (2 * e) == pytest.approx(f @ dx, rel=1e-6)
-    assert np.linalg.norm((fp - fm) / (2 * e) - K @ dx) < 1e-5 * np.linalg.norm(K @ dx)
-    # the model's residual, tangent and energy carry it (here a known term at a state whose
-    # cells are sound), and its Newton systems are solved whole
-    class Known:
-        def evaluate(self, u_full, want_k):
-            return E, f, (K if want_k else None)
-
-    model.contact = Known()
-    x = rng.normal(0, 1e-3, model.n)
-    assert np.allclose(model.residual(x, 0.01) - plain.residual(x, 0.01), f, atol=1e-9)
-    dK = model.tangent(x, 0.01)[0] - plain.tangent(x, 0.01)[0]
-    assert abs(dK - K).max() < 1e-9 * abs(K).max()
-    assert model.energy(x) - plain.energy(x) == pytest.approx(E)
-    assert type(model.linearise(x, 0.01)).__name__ == "_Whole"
-
-
 PUBLISHED_PMAX = [  # (theta_s deg, t_s/r_o, the paper's p_max/G: Fig. 3B, S6.1)
     (46.0, 0.144, 0.0507), (37.8, 0.118, 0.024), (50.5, 0.111, 0.0356),
     pytest.param(39.7, 0.066, 0.0090, marks=pytest.mark.xfail(

@@ -25,7 +25,6 @@ import scipy.sparse.linalg as spla
 
 from ._axisym import Compiled, Condensed, parity
 from ._fourier import first_loss
-from .contact import SelfContact
 from .geometry import (DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError,
                        boundary_edges, mesh)
 
@@ -105,12 +104,10 @@ class ShellModel:
     def __init__(self, g: Geometry, material: Material = Material(), *,
                  n_thick: int = DEFAULT_MESH, aspect: float = DEFAULT_ASPECT,
                  wall_growth: float = WALL_GROWTH, backend: str = "auto",
-                 linear_solver: str = "qdldl", rounded: bool = False, contact: bool = False):
+                 linear_solver: str = "qdldl", rounded: bool = False):
         """``linear_solver``: "qdldl" (LDL^T of the condensed stiffness, compiled backend) or
         "superlu" (LU; the baseline benchmarks compare against). ``n_thick``, ``aspect``,
-        ``wall_growth``, ``rounded`` (the hinge fillets): the mesh (:func:`geometry.mesh`).
-        ``contact``: the cavity surface's self-contact (design/shell/contact.py); its
-        stiffness couples nodes no cell joins, so the Newton systems are solved whole (LU)."""
+        ``wall_growth``, ``rounded`` (the hinge fillets): the mesh (:func:`geometry.mesh`)."""
         import felupe as fem
 
         self.g, self.material = g, material
@@ -158,7 +155,6 @@ class ShellModel:
         self.linear_solver = linear_solver
         # the same equations, evaluated in one compiled pass (design/_axisym.py)
         self._c = Compiled(self)
-        self.contact = SelfContact(self) if contact else None
 
     def _inner_boundary(self, rz):
         """Cavity boundary nodes in order: wall (upwards), cone (inwards), cap (to the axis),
@@ -208,20 +204,13 @@ class ShellModel:
         if self.backend == "felupe":
             self._set(x)
             self.pressure.update(p)
-            r = np.asarray(self._fem.tools.fun([self.solid, self.pressure], self.field))
-            return r.ravel()[self.dof1] + self._contact(self.u.values, False)[1]
+            r = self._fem.tools.fun([self.solid, self.pressure], self.field)
+            return np.asarray(r).ravel()[self.dof1]
         u = self._put(x)
         if not np.isfinite(self._c.evaluate(u, False)):
             return np.full(self.n, np.nan)
         self._c.cavity(u, False)
-        return (self._c.internal_force() - p * self._c.load_vector()
-                + self._contact(u, False)[1])
-
-    def _contact(self, u_full, want_k):
-        """(energy, force, stiffness) of the self-contact at u_full; zeros without it."""
-        if self.contact is None:
-            return 0.0, 0.0, None
-        return self.contact.evaluate(u_full, want_k)
+        return self._c.internal_force() - p * self._c.load_vector()
 
     def tangent(self, x: np.ndarray, p: float):
         """(dR/du, dR/dp, dV/du) at displacement x and pressure p."""
@@ -229,25 +218,20 @@ class ShellModel:
             self._set(x)
             self.pressure.update(p)
             K = self._fem.tools.jac([self.solid, self.pressure], self.field).tocsr()
-            u = self._put(x)
-            self._c.cavity(u, False)
+            self._c.cavity(self._put(x), False)
             g = self._c.load_vector()
-            K = K[self.dof1][:, self.dof1]
-        else:
-            u = self._put(x)
-            self._c.evaluate(u, True)
-            self._c.cavity(u, True)
-            g = self._c.load_vector()
-            K = self._c.stiffness(p)
-        if self.contact is not None:
-            K = K + self._contact(u, True)[2]
-        return K, -g, g
+            return K[self.dof1][:, self.dof1], -g, g
+        u = self._put(x)
+        self._c.evaluate(u, True)
+        self._c.cavity(u, True)
+        g = self._c.load_vector()
+        return self._c.stiffness(p), -g, g
 
     def linearise(self, x: np.ndarray, p: float, shift=None, force=None):
         """The Newton system at (x, p) with ``force`` added to the residual and ``shift`` to
         the stiffness's diagonal (free dofs): condensed (cell centre nodes eliminated) for the
         compiled backend, whole for felupe's."""
-        if self.backend == "compiled" and self.contact is None:
+        if self.backend == "compiled":
             return Condensed(self._c, self._put(x), p, shift, force,
                              ldl=self.linear_solver == "qdldl")
         return _Whole(self, x, p, shift, force)
@@ -267,8 +251,7 @@ class ShellModel:
         (evaluated by felupe only)."""
         if self.material.model != "neo-hooke":
             return float("nan")
-        u = self._put(x)
-        return self._c.evaluate(u, False) + self._contact(u, False)[0]
+        return self._c.evaluate(self._put(x), False)
 
     def cavity_crossings(self, x: np.ndarray) -> int:
         """How often the deformed cavity surface crosses itself at displacement x: where a
