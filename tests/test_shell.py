@@ -294,6 +294,26 @@ def test_no_silent_jump_to_another_branch(cycle):
     assert np.max(np.abs(a - b)) < 1e-3 * np.max(pi)
 
 
+def test_a_snap_whose_rests_keep_failing_lands_where_it_stalled_if_that_is_stable(monkeypatch):
+    """Beside a soft mode (Table S5's D4 on deflation) the damped snap stops within its
+    steps' tolerance of an equilibrium and no static Newton step improves on it: after
+    STALLED_RESTS failed rests the stalled state is taken if it is a stable equilibrium to
+    that tolerance, and noted; without that the snap fails."""
+    from snapbench.design.shell import model as M
+
+    model = ShellModel(Geometry(46, 1.44), n_thick=1)
+    monkeypatch.setattr(M._Tracer, "_rest", lambda self, u, p, vt: None)  # Newton never rests
+    T = M._Tracer(model, 0.05, 1e-8, 8)
+    s0 = M._State(np.zeros(model.n), 0.0, model.volume(np.zeros(model.n)))
+    s = T.snap(s0, 0.005 * T.ro3)  # a small inflation, on the stable first branch
+    assert len(T.stalled) == 1 and s.v == pytest.approx(s0.v + 0.005 * T.ro3)
+    R = model.residual(s.x, s.p)
+    assert T._err(R, model.volume(s.x) - s.v) < 100 * T.tol and s.p > 0
+    monkeypatch.setattr(M, "STALLED_RESTS", 10 ** 9)
+    with pytest.raises(M.SolverError, match="did not come to rest"):
+        M._Tracer(model, 0.05, 1e-8, 8).snap(s0, 0.005 * T.ro3, max_steps=200)
+
+
 def test_kept_states_are_the_recorded_ones_and_leave_the_path_alone(cycle, tmp_path):
     model = ShellModel(Geometry(46, 1.44), n_thick=2)
     kept = simulate(model, keep_states=True)

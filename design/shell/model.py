@@ -28,7 +28,13 @@ from ._fourier import first_loss
 from .geometry import (DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, GeometryError,
                        boundary_edges, mesh)
 
-MODEL_VERSION = "shell-5"  # bump when a change alters results (the study cache keys on it)
+# bump when a change alters results (the study cache keys on it). shell-6: a snap stalled
+# beside a soft mode lands (points that failed under shell-5 may complete; where no snap
+# stalls, the results are shell-5's)
+MODEL_VERSION = "shell-6"
+# failed attempts to rest before a snap's stalled state is taken (the snaps that rest at the
+# four published and six Table S5 points fail at most 3 times first; 2026-12-22)
+STALLED_RESTS = 50
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
 
 
@@ -444,6 +450,7 @@ class _Tracer:
         self.fixed = np.zeros(n + 2)  # third border row dv = 0: the volume is prescribed
         self.fixed[n + 1] = 1.0
         self.bifurcations: list = []  # (V, p, stability sign after) where the path branches
+        self.stalled: list = []  # (V, p, error) of snaps that landed stalled (:meth:`_stalled`)
 
     def _err(self, R, c1):
         return max(float(np.abs(R).max()) / self.force, abs(c1) / self.ro3)
@@ -543,6 +550,7 @@ class _Tracer:
         acc = np.zeros(n)
         t, dt, ramp = 0.0, 1.0, 20.0
         probe = 0.05 * m.g.ro_mm  # try to come to rest once this slow (mm per time step)
+        failed = 0
         for _ in range(max_steps):
             vt = s.v + dv * min(1.0, (t + dt) / ramp)
             un, pn, ok = u.copy(), p, False
@@ -579,9 +587,30 @@ class _Tracer:
                 rest = self._rest(u, p, s.v + dv)
                 if rest is not None:
                     return rest
+                failed += 1
+                if failed >= STALLED_RESTS:
+                    rest = self._stalled(u, p, s.v + dv)
+                    if rest is not None:
+                        return rest
                 probe = 0.3 * creep  # not yet: try again once it has slowed down more
         raise SolverError(f"the snap from V/r_o^3 = {s.v / self.ro3:.4f} (absolute) did not "
                           f"come to rest in {max_steps} time steps")
+
+    def _stalled(self, u, p, vt) -> _State | None:
+        """The state where a snap has stalled, if it is a stable equilibrium to the dynamic
+        steps' tolerance (100 tol): beside a soft mode the damped motion stops within that
+        tolerance while no static Newton step improves on it (the residual's curvature
+        along the mode outweighs the step's gain: Table S5's D4, on deflation). Noted in
+        :attr:`stalled`."""
+        m = self.m
+        R = m.residual(u, p)
+        if not (np.all(np.isfinite(R)) and self._err(R, m.volume() - vt) < 100 * self.tol):
+            return None
+        stability = _newton_step(m.linearise(u, p), self.fixed, 0.0, 0.0, residual=False)[3]
+        if stability() <= 0:
+            return None
+        self.stalled.append((vt, p, self._err(R, m.volume() - vt)))
+        return _State(u.copy(), p, vt)
 
     def _rest(self, u, p, vt) -> _State | None:
         """Static Newton at volume vt from (u, p): the equilibrium if it converges to a stable
@@ -726,6 +755,10 @@ def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
             f = a[1] / (a[1] - b[1])
             d[-1] = tuple(a[k] + f * (b[k] - a[k]) for k in range(4)) + (a[4], a[5])
         closure = max(abs(d[-1][0]) / G, abs(d[-1][1]) / ro3)
+    for v, p, err in T.stalled:
+        notes.append(f"a snap stalled beside a soft mode and landed at V/r_o^3 = "
+                     f"{(v - v0) / ro3:.4f}, p/G = {p / G:.5f}, an equilibrium to {err:.1e} "
+                     f"(not {tol:g}: no Newton step improves on it)")
     for v, p, sign in T.bifurcations:
         notes.append(f"the path {'loses' if sign < 0 else 'regains'} stability at fixed volume "
                      f"at V/r_o^3 = {(v - v0) / ro3:.4f}, p/G = {p / G:.5f} (a bifurcation)")
