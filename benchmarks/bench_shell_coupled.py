@@ -55,29 +55,28 @@ def one(job):
 
 
 def main() -> None:
-    pool = shell_pool(2)
-    results = pool.map(one, JOBS)  # in order, each as soon as it and those before are done
-    print("| geometry | stroke | harmonics | seed / r_o | axisym. p/G | rule p/G (ended by) "
-          "| coupled p/G | paper p/G | coupled end | snaps | largest amplitude / t_s "
-          "| follow s | cycle s | ratio |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for job, (r, t_cycle, b, err, G) in zip(JOBS, results):
-        (th, ts), stroke, variant, seed_x = job
-        key = "max" if stroke == "infl" else "min"
-        paper = PUBLISHED[(th, ts)][0 if stroke == "infl" else 1]
-        axi, rule = r[f"p_{key}_over_g"], r[f"p_{key}_rule_over_g"]
-        why = r[f"rule_{stroke}"]
-        head = (f"| ({th:g}°, {ts:g}) | {stroke} | "
-                f"{'—' if b is None else ', '.join(map(str, b.harmonics))} | {seed_x * 1e-3:g} | "
-                f"{axi:.4f} | {rule:.4f} ({why}) |")
-        if b is None:
-            print(f"{head} — | {paper:.4f} | {err or 'no mode lost'} | | | | {t_cycle:.0f} | |",
-                  flush=True)
-            continue
-        print(f"{head} {b.p_threshold / G:.4f} | {paper:.4f} | {b.end} | "
-              f"{len(b.snaps)} | {b.amplitude.max() / (ts * 10):.2f} | {b.seconds:.0f} | "
-              f"{t_cycle:.0f} | {b.seconds / t_cycle:.1f}× |", flush=True)
-    pool.shutdown()
+    with shell_pool(2) as pool:
+        results = pool.map(one, JOBS)  # in order, each as soon as it and those before are done
+        print("| geometry | stroke | harmonics | seed / r_o | axisym. p/G | rule p/G (ended by) "
+              "| coupled p/G | paper p/G | coupled end | snaps | largest amplitude / t_s "
+              "| follow s | cycle s | ratio |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for job, (r, t_cycle, b, err, G) in zip(JOBS, results):
+            (th, ts), stroke, variant, seed_x = job
+            key = "max" if stroke == "infl" else "min"
+            paper = PUBLISHED[(th, ts)][0 if stroke == "infl" else 1]
+            axi, rule = r[f"p_{key}_over_g"], r[f"p_{key}_rule_over_g"]
+            why = r[f"rule_{stroke}"]
+            head = (f"| ({th:g}°, {ts:g}) | {stroke} | "
+                    f"{'—' if b is None else ', '.join(map(str, b.harmonics))} | {seed_x * 1e-3:g} | "
+                    f"{axi:.4f} | {rule:.4f} ({why}) |")
+            if b is None:
+                print(f"{head} — | {paper:.4f} | {err or 'no mode lost'} | | | | {t_cycle:.0f} | |",
+                      flush=True)
+                continue
+            print(f"{head} {b.p_threshold / G:.4f} | {paper:.4f} | {b.end} | "
+                  f"{len(b.snaps)} | {b.amplitude.max() / (ts * 10):.2f} | {b.seconds:.0f} | "
+                  f"{t_cycle:.0f} | {b.seconds / t_cycle:.1f}× |", flush=True)
 
 
 if __name__ == "__main__":

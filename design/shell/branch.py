@@ -155,10 +155,10 @@ def _stroke(T: _Tracer, C: CoupledModel, s: _State, curve: Curve, stroke: str, n
             (v_t, p_t), end = snaps[-1], "snap"
     if p_t is None:
         p_t, v_t = float(p[-1]), float(v[-1])
-    b = Branch(stroke, n, hs, v, p, np.array(amp), float(p_t), float(v_t), end, float(start),
-               0.0, T.steps - steps0, T.newton - newton0, kept if keep_states else None,
-               [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
-    return b
+    return Branch(stroke, n, hs, v, p, np.array(amp), float(p_t), float(v_t), end,
+                  float(start), 0.0, T.steps - steps0, T.newton - newton0,
+                  kept if keep_states else None,
+                  [(v_ - curve.v0, p_, sg) for v_, p_, sg in T.bifurcations], snaps)
 
 
 def _settle(T: _Tracer, C: CoupledModel, x: np.ndarray, p: float, v: float) -> _State | None:

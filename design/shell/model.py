@@ -33,7 +33,7 @@ from .geometry import (DEFAULT_ASPECT, DEFAULT_MESH, WALL_GROWTH, Geometry, Geom
 # stalls, the results are shell-5's)
 MODEL_VERSION = "shell-6"
 # failed attempts to rest before a snap's stalled state is taken (the snaps that rest at the
-# four published and six Table S5 points fail at most 3 times first; 2026-12-22)
+# four published and six Table S5 points fail at most 3 times first: bench_shell_table_s5)
 STALLED_RESTS = 50
 MODES_3D = (1, 2, 3, 4)  # the Fourier modes a study checks (docs/shell-model.md: 3D stability)
 
@@ -604,12 +604,13 @@ class _Tracer:
         :attr:`stalled`."""
         m = self.m
         R = m.residual(u, p)
-        if not (np.all(np.isfinite(R)) and self._err(R, m.volume() - vt) < 100 * self.tol):
+        err = self._err(R, m.volume() - vt) if np.all(np.isfinite(R)) else math.inf
+        if not err < 100 * self.tol:
             return None
         stability = _newton_step(m.linearise(u, p), self.fixed, 0.0, 0.0, residual=False)[3]
         if stability() <= 0:
             return None
-        self.stalled.append((vt, p, self._err(R, m.volume() - vt)))
+        self.stalled.append((vt, p, err))
         return _State(u.copy(), p, vt)
 
     def _rest(self, u, p, vt) -> _State | None:
