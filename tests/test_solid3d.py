@@ -1,0 +1,109 @@
+"""The 3D felupe check (issue #9, part 3): its cavity volume and derivatives, that it holds
+the axisymmetric model's equilibria, and that the coupled model's forces at a random
+non-axisymmetric state are the 3D continuum's."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from snapbench.design.shell._coupled import CoupledModel
+from snapbench.design.shell.geometry import Geometry
+from snapbench.design.shell.model import simulate
+from snapbench.design.shell.solid3d import Solid3D, equilibrium, impose
+
+warnings.filterwarnings("ignore", module="felupe")
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    """(46 deg, 0.144), two cells across, eight around the half circle, and an equilibrium
+    of its inflation (the axisymmetric model on the same cross-section)."""
+    S = Solid3D(Geometry(46, 1.44), n_thick=2, n_phi=8, eps_s=0.0)
+    c = simulate(S.axi, until="pmax", keep_states=True)
+    k = len(c.infl["p"]) // 2
+    return S, c.states["infl"][k], float(c.infl["p"][k]), float(c.infl["v"][k] + c.v0)
+
+
+def test_the_cavity_volume_and_its_derivatives(coarse):
+    S, u_axi, _, v_axi = coarse
+    # the revolved cavity of the stress-free and of a deformed axisymmetric state: the
+    # axisymmetric model's volume (exact there), to the quadratic interpolation of the
+    # circle by cells 22.5 deg wide (5e-5 here, 1e-5 at 15 deg)
+    assert S.v0 == pytest.approx(S.axi.volume(np.zeros(S.axi.n)), rel=2e-3)
+    assert S.volume(S.from_axisymmetric(u_axi)) == pytest.approx(v_axi, rel=2e-3)
+    rng = np.random.default_rng(1)
+    U = S.from_axisymmetric(u_axi) + 0.05 * rng.standard_normal(S.X.shape)
+    g, H = S._volume_derivatives(S.Xs + U)
+    dU = 1e-5 * rng.standard_normal(S.X.shape)
+    fd = (S.volume(U + dU) - S.volume(U - dU)) / 2
+    assert g @ dU.ravel() == pytest.approx(fd, rel=1e-6)
+    g1, _ = S._volume_derivatives(S.Xs + U + dU)
+    g0, _ = S._volume_derivatives(S.Xs + U - dU)
+    hd = H @ dU.ravel()
+    assert np.abs((g1 - g0) / 2 - hd).max() < 1e-6 * np.abs(hd).max()
+
+
+def test_the_revolved_axisymmetric_equilibrium_is_a_3d_equilibrium(coarse):
+    S, u_axi, p_axi, _ = coarse
+    U = S.from_axisymmetric(u_axi)
+    R, _ = S.equations(U, p_axi, with_tangent=False)
+    R_off, _ = S.equations(U, 1.1 * p_axi, with_tangent=False)
+    # the 10 % wrong pressure is far further off than the revolved equilibrium
+    assert np.abs(R).max() < 0.05 * np.abs(R_off).max()
+    x, p, its = equilibrium(S, U.ravel(), p_axi, S.volume(U))
+    assert p == pytest.approx(p_axi, rel=2e-3)
+    assert np.abs(x - U.ravel()).max() < 1e-3 * S.g.ro_mm
+    # nothing breaks the symmetry but the cells' ripple around the ring (2e-5 r_o)
+    assert S.asymmetry(x.reshape(-1, 3)) < 1e-4 * S.g.ro_mm
+    # the cap shift of S4.2 carried in: the same volume, the cap off the axis by eps_s r_o
+    U2, p2, _ = impose(S, x.reshape(-1, 3), p, 2e-4, steps=2)
+    assert S.volume(U2) == pytest.approx(S.volume(x.reshape(-1, 3)), abs=1e-9 * S.g.ro_mm ** 3)
+    assert p2 == pytest.approx(p, rel=1e-3)
+    assert abs(U2[S.apex, 0]) < 1e-3 * S.g.ro_mm  # the cap moved with its reference
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_the_coupled_models_forces_are_the_limit_of_the_3d_continuums(coarse, k):
+    # a random non-axisymmetric state (an inflation equilibrium plus random harmonic k of
+    # 0.002 r_o): the coupled model's generalised forces and pressure load along a random
+    # direction against the 3D model's nodal forces on the same displacement field. The 3D
+    # cells interpolate the harmonic quadratically around, so they agree to second order in
+    # the cells' width (measured: 0.57 %, 0.14 % for k = 1 and 4.8 %, 1.2 % for k = 3 at 15
+    # and 7.5 deg; the volume to fourth order)
+    S0, u_axi, p, _ = coarse
+    C = CoupledModel(S0.axi, (0, k))
+    rng = np.random.default_rng(k)
+    x = C.embed(u_axi.ravel()[S0.axi.dof1])
+    x[S0.axi.n:] = 0.002 * S0.g.ro_mm * rng.standard_normal(C.n - S0.axi.n)
+    w = rng.standard_normal(C.n)
+    _, _, gc = C.tangent(x, p)
+    force, load = C.residual(x, p) @ w, gc @ w
+    err = []
+    for n_phi in (12, 24):
+        S = Solid3D(S0.g, n_thick=2, n_phi=n_phi, eps_s=0.0)
+
+        def field3d(y):
+            H = C.expand(y)  # (harmonic, node, (z, r, phi))
+            n2, ph = S.node2d, S.phi
+            out = np.zeros((len(S.X), 3))
+            for ih, kk in enumerate(C.harmonics):
+                c, s = np.cos(kk * ph), np.sin(kk * ph)
+                uz, ur, uf = H[ih, n2, 0] * c, H[ih, n2, 1] * c, H[ih, n2, 2] * s
+                # the 3D mesh's angle runs from +x towards -y: e_r, e_phi accordingly
+                out[:, 0] += ur * np.cos(ph) - uf * np.sin(ph)
+                out[:, 1] += -ur * np.sin(ph) - uf * np.cos(ph)
+                out[:, 2] += uz
+            return out
+
+        U, dU = field3d(x), field3d(w)
+        R3, g3 = S.equations(U, p, with_tangent=False)
+        f3, v3 = np.zeros(3 * len(S.X)), np.zeros(3 * len(S.X))
+        f3[S.dof1], v3[S.dof1] = R3, g3
+        err.append((abs(f3 @ dU.ravel() / force - 1), abs(v3 @ dU.ravel() / load - 1),
+                    abs(S.volume(U) / C.volume(x) - 1)))
+    (f12, l12, v12), (f24, l24, v24) = err
+    assert f24 < (0.002 if k == 1 else 0.015)
+    assert 3.5 < f12 / f24 < 4.5  # second order: the coupled model is the limit
+    assert l24 < 1e-4 and v24 < 1e-6
+    assert v12 / v24 > 12
