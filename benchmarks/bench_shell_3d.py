@@ -10,7 +10,7 @@ part 2 follows the axisymmetric path there: this is the stroke it would trace.
 1. The axisymmetric cycle (n_thick = 4, the paper's four elements across; S4.3).
 2. The 3D start: the first deflation state after deflation's first snap (the cap's, at
    V/r_o^3 = 1.98), revolved; equilibrium of the perfect 3D shell there (consistency: the
-   same pressure), then the cap shift raised to eps_s in ten increments at fixed volume.
+   same pressure), then the cap shift raised to eps_s in increments of 1e-4 at fixed volume.
 3. Volume-controlled deflation in steps of 0.02 r_o^3 until the pressure has passed its
    minimum: p/G against the axisymmetric model at the same volume, and how far from
    axisymmetric the shell is (largest spread around a ring, mm).
@@ -23,6 +23,7 @@ It takes 30-60 min (each Newton iteration factorises the 3D system, 18-27 k dofs
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
@@ -30,7 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 THETA, TS_RATIO, RO = 46.0, 0.144, 10.0
-PAPER_P_MIN = 0.0163  # p_min/G of the paper's 3D model (Fig. S24 at this point)
+PAPER_P_MIN = 0.0163  # p_min/G of the paper's 3D model: 4.28 kPa at G = 262 kPa (main text)
 DV = 0.02  # volume step, r_o^3
 
 
@@ -48,21 +49,35 @@ def run3d(args):
     n_phi, eps, c = args
     warnings.filterwarnings("ignore", module="felupe")
     from snapbench.design.shell.geometry import Geometry
+    from snapbench.design.shell.model import SolverError
     from snapbench.design.shell.solid3d import Solid3D, equilibrium, impose, trace
 
     t0 = time.perf_counter()
     ro3 = RO ** 3
     d = c.defl
     first_snap = c.snaps["defl"][0] if c.snaps["defl"] else None
-    i0 = 0 if first_snap is None else int(np.flatnonzero(d["v"] < first_snap - 1e-9 * ro3)[0])
+    # the snap's landing: the snap moves the volume on by 0.02 r_o^3 (model.simulate); the
+    # states just before it crowd at the fold
+    i0 = 0 if first_snap is None else int(np.flatnonzero(d["v"] < first_snap - 0.01 * ro3)[0])
     S = Solid3D(Geometry(THETA, TS_RATIO * RO, ro_mm=RO), n_thick=4, n_phi=n_phi, eps_s=0.0)
     U = S.from_axisymmetric(c.states["defl"][i0])
     got = equilibrium(S, U.ravel(), float(d["p"][i0]), S.volume(U))
     if got is None:
         return dict(n_phi=n_phi, eps=eps, error="no 3D equilibrium at the start")
     x, p_perfect, _ = got
-    U, p, n_imp = impose(S, x.reshape(-1, 3), p_perfect, eps, steps=10)
-    tr = trace(S, U, p, -DV * ro3, v_floor=float(d["v"][i0]) - 1.5 * ro3)
+    try:  # increments of 1e-4 r_o: 1.25e-4 at once fails to converge here
+        U, p, n_imp = impose(S, x.reshape(-1, 3), p_perfect, eps, steps=round(eps / 1e-4))
+    except SolverError as e:
+        return dict(n_phi=n_phi, eps=eps, error=str(e))
+
+    def progress(row):  # one line a step on stderr: the run takes half an hour
+        print(f"eps_s {eps:g}: V/r_o^3 {row[0] / ro3:.4f} p/G {row[1]:.5f} "
+              f"({(time.perf_counter() - t0) / 60:.1f} min)", file=sys.stderr, flush=True)
+
+    try:
+        tr = trace(S, U, p, -DV * ro3, v_end=float(d["v"][i0]) - 1.5 * ro3, progress=progress)
+    except SolverError as e:
+        return dict(n_phi=n_phi, eps=eps, error=str(e))
     return dict(n_phi=n_phi, eps=eps, dofs=S.n, i0=i0, v_start=float(d["v"][i0]) / ro3,
                 p_axi_start=float(d["p"][i0]), p_perfect=p_perfect, p_imposed=p,
                 newton_impose=n_imp, v=tr.v / ro3, p=tr.p, asym=tr.asym, apex_x=tr.apex_x,
@@ -80,7 +95,7 @@ def main():
     c, t = axisymmetric()
     print(f"(46 deg, 0.144), n_thick = 4: axisymmetric cycle in {c.seconds:.0f} s; "
           f"p_max/G {t['p_max_over_g']:.4f}, p_min/G {t['p_min_over_g']:.4f} "
-          f"(paper {PAPER_P_MIN}) at V/r_o^3 {t['v_min_over_ro3']:.3f}", flush=True)
+          f"(paper {PAPER_P_MIN}) at V/r_o^3 {t['v_pmin_over_ro3']:.3f}", flush=True)
     with ProcessPoolExecutor(min(2, len(eps_list))) as pool:
         runs = list(pool.map(run3d, [(a.n_phi, e, c) for e in eps_list]))
     dv, dp = c.defl["v"] / RO ** 3, c.defl["p"]

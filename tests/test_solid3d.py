@@ -68,9 +68,10 @@ def test_the_coupled_models_forces_are_the_limit_of_the_3d_continuums(coarse, k)
     # a random non-axisymmetric state (an inflation equilibrium plus random harmonic k of
     # 0.002 r_o): the coupled model's generalised forces and pressure load along a random
     # direction against the 3D model's nodal forces on the same displacement field. The 3D
-    # cells interpolate the harmonic quadratically around, so they agree to second order in
-    # the cells' width (measured: 0.57 %, 0.14 % for k = 1 and 4.8 %, 1.2 % for k = 3 at 15
-    # and 7.5 deg; the volume to fourth order)
+    # cells interpolate the harmonic quadratically around, so they differ to second order in
+    # the cells' width (measured: -0.14 %, -0.036 % for k = 1 and -1.2 %, -0.30 % for k = 3
+    # at 7.5 and 3.75 deg; the volume to fourth order), and the limit that Richardson's
+    # extrapolation gives is the coupled model's (measured: within 2e-5)
     S0, u_axi, p, _ = coarse
     C = CoupledModel(S0.axi, (0, k))
     rng = np.random.default_rng(k)
@@ -80,7 +81,7 @@ def test_the_coupled_models_forces_are_the_limit_of_the_3d_continuums(coarse, k)
     _, _, gc = C.tangent(x, p)
     force, load = C.residual(x, p) @ w, gc @ w
     err = []
-    for n_phi in (12, 24):
+    for n_phi in (24, 48):
         S = Solid3D(S0.g, n_thick=2, n_phi=n_phi, eps_s=0.0)
 
         def field3d(y):
@@ -100,10 +101,10 @@ def test_the_coupled_models_forces_are_the_limit_of_the_3d_continuums(coarse, k)
         R3, g3 = S.equations(U, p, with_tangent=False)
         f3, v3 = np.zeros(3 * len(S.X)), np.zeros(3 * len(S.X))
         f3[S.dof1], v3[S.dof1] = R3, g3
-        err.append((abs(f3 @ dU.ravel() / force - 1), abs(v3 @ dU.ravel() / load - 1),
-                    abs(S.volume(U) / C.volume(x) - 1)))
-    (f12, l12, v12), (f24, l24, v24) = err
-    assert f24 < (0.002 if k == 1 else 0.015)
-    assert 3.5 < f12 / f24 < 4.5  # second order: the coupled model is the limit
-    assert l24 < 1e-4 and v24 < 1e-6
-    assert v12 / v24 > 12
+        err.append((f3 @ dU.ravel() / force - 1, v3 @ dU.ravel() / load - 1,
+                    S.volume(U) / C.volume(x) - 1))
+    (f1, l1, v1), (f2, l2, v2) = err
+    assert 3.5 < f1 / f2 < 4.5  # second order
+    assert abs((4 * f2 - f1) / 3) < 5e-5  # ... towards the coupled model's forces
+    assert abs(l2) < 1e-5 and abs((4 * l2 - l1) / 3) < 2e-6
+    assert abs(v2) < 1e-7 and abs(v1 / v2) > 12

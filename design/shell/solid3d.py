@@ -54,13 +54,6 @@ def _face_tensor() -> np.ndarray:
     return T - T.transpose(0, 2, 1)
 
 
-@dataclass
-class State3D:
-    u: np.ndarray  # nodal displacements (nnode, 3), mm
-    p: float  # kPa
-    v: float  # cavity volume of the whole actuator, mm^3
-
-
 class Solid3D:
     """Half of the actuator in 3D: ``n_phi`` hexahedra around the half circle, the
     cross-section meshed as the axisymmetric model's (``n_thick``, ``aspect``); ``eps_s``: the
@@ -135,7 +128,9 @@ class Solid3D:
                   "plane": fem.Boundary(self.u, mask=plane, skip=(1, 0, 1))}
         self.dof0, self.dof1 = fem.dof.partition(self.field, bounds)
         self.n = self.dof1.size
-        self.apex = int(np.flatnonzero(on_axis & (np.abs(self.rz[:, 1] - m.landmarks["zct"]) < tol))[0])
+        top = on_axis & (np.abs(self.rz[:, 1] - m.landmarks["zct"]) < tol)
+        self.apex = int(np.flatnonzero(top)[0])  # the cap's top on the axis
+
     def set_imperfection(self, eps_s: float) -> None:
         """Make the stress-free geometry the revolved cross-section with the cap shifted by
         eps_s r_o along x (S4.2, eq. 2). Displacements are measured from it, so a state
@@ -259,7 +254,7 @@ class Trace3D:
     apex_x: np.ndarray  # lateral displacement of the cap's top on the axis, mm
     newton: int
     seconds: float
-    end: str  # "past minimum", "volume floor", "stuck" (with where)
+    end: str  # "past minimum" / "past maximum", "volume end", "stuck at ...", "steps"
 
 
 def equilibrium(S: Solid3D, x: np.ndarray, p: float, vt: float, *, tol: float = 1e-7,
@@ -304,9 +299,10 @@ def equilibrium(S: Solid3D, x: np.ndarray, p: float, vt: float, *, tol: float = 
 
 
 def impose(S: Solid3D, U: np.ndarray, p: float, eps_s: float, *, steps: int = 8, tol=1e-7):
-    """Carry the equilibrium (U, p) of ``S`` at its imperfection to ``eps_s`` in ``steps``
-    equal increments at fixed deformed cavity volume, each time keeping the deformed
-    positions and re-establishing equilibrium: returns (U, p, Newton iterations)."""
+    """Carry the equilibrium (U, p) of ``S`` at its cap shift to ``eps_s``
+    (:meth:`Solid3D.set_imperfection`) in ``steps`` equal increments at fixed deformed
+    cavity volume, each time keeping the deformed positions and re-establishing
+    equilibrium: returns (U, p, Newton iterations)."""
     x = S.Xs + U
     vt = S.volume(U)
     e0, its = S.eps_s, 0
@@ -322,14 +318,15 @@ def impose(S: Solid3D, U: np.ndarray, p: float, eps_s: float, *, steps: int = 8,
     return x - S.Xs, p, its
 
 
-def trace(S: Solid3D, U: np.ndarray, p: float, dv: float, *, v_floor: float, tol: float = 1e-7,
-          max_iter: int = 12, max_steps: int = 400, progress=None) -> Trace3D:
-    """Trace the stroke from displacements U (nnode, 3) near equilibrium at about pressure p
-    (kPa) in volume steps of ``dv`` (mm^3,
-    signed) with volume control, until the pressure has passed its first minimum (risen by
-    5 % of the stroke's pressure drop above it) or the added volume reaches ``v_floor``
-    (mm^3). A step that does not converge is halved, down to 1/16; then the trace ends
-    ("stuck"). Equilibrium: largest residual force below ``tol`` G r_o^2 and the volume
+def trace(S: Solid3D, U: np.ndarray, p: float, dv: float, *, v_end: float,
+          tol: float = 1e-7, max_iter: int = 12, max_steps: int = 400,
+          progress=None) -> Trace3D:
+    """Trace the stroke from displacements U (nnode, 3), near equilibrium at about pressure
+    p (kPa), in volume steps of ``dv`` (mm^3, signed) with volume control, until the
+    pressure has passed its first extremum (a minimum on deflation, dv < 0, a maximum on
+    inflation) by 5 % of its change from the start to there, or the added volume reaches
+    ``v_end`` (mm^3). A step that does not converge is halved, down to 1/16; then the trace
+    ends ("stuck"). Equilibrium: largest residual force below ``tol`` G r_o^2 and the volume
     within 1e-10 r_o^3. The first state is brought to equilibrium at its own volume."""
     import time
 
@@ -353,7 +350,6 @@ def trace(S: Solid3D, U: np.ndarray, p: float, dv: float, *, v_floor: float, tol
     rows = [(vt - S.v0, p, S.asymmetry(x.reshape(-1, 3)), x.reshape(-1, 3)[S.apex, 0])]
     prev = None
     end = "steps"
-    p_top = p
     for _ in range(max_steps):
         h = dv
         for _half in range(5):
@@ -378,13 +374,13 @@ def trace(S: Solid3D, U: np.ndarray, p: float, dv: float, *, v_floor: float, tol
         rows.append((vt - S.v0, p, S.asymmetry(Uc), Uc[S.apex, 0]))
         if progress is not None:
             progress(rows[-1])
-        ps = np.array([r[1] for r in rows])
-        k = int(np.argmin(ps))
-        if k < len(ps) - 1 and ps[-1] - ps[k] > 0.05 * (p_top - ps[k]):
-            end = "past minimum"
+        q = np.sign(dv) * np.array([r[1] for r in rows])  # rising towards the extremum
+        k = int(np.argmax(q))
+        if k < len(q) - 1 and q[k] - q[-1] > 0.05 * (q[k] - q[0]):
+            end = "past minimum" if dv < 0 else "past maximum"
             break
-        if (vt - S.v0 - v_floor) * np.sign(dv) >= 0:
-            end = "volume floor"
+        if (vt - S.v0 - v_end) * np.sign(dv) >= 0:
+            end = "volume end"
             break
     a = np.array(rows)
     return Trace3D(a[:, 0], a[:, 1], a[:, 2], a[:, 3], newton[0], time.perf_counter() - t0, end)
