@@ -3,7 +3,8 @@
 The cross-section of :func:`.geometry.mesh` is revolved into triquadratic hexahedra (felupe's
 ``hexahedron27``, the 3D counterpart of the axisymmetric model's Q9 cells), over half the
 circle: the cap shift of S4.2 (eq. 2, along x) leaves the plane y = 0 a plane of symmetry,
-so the half model with u_y = 0 on it holds every deformation that imperfection can start.
+and the half model with u_y = 0 on it holds the deformations symmetric about that plane
+(the tilt the shift starts among them; modes antisymmetric about it need the full circle).
 The solid is felupe's ``SolidBodyNearlyIncompressible`` (neo-Hooke, cell-wise mean
 dilatation, the axisymmetric model's formulation); the cavity volume is integrated over the
 revolved cavity faces, and the pressure is its Lagrange multiplier (volume control, as in
@@ -135,8 +136,8 @@ class Solid3D:
         """Make the stress-free geometry the revolved cross-section with the cap shifted by
         eps_s r_o along x (S4.2, eq. 2). Displacements are measured from it, so a state
         traced with one imperfection is carried to another by keeping the deformed positions
-        (:meth:`reference_moved`); the imperfection changes volumes by about its gradient
-        (2e-3 at eps_s = 1e-3), hence the ramp in :func:`impose`."""
+        (:func:`impose`); the imperfection changes volumes by about its gradient (2e-3 at
+        eps_s = 1e-3), hence the ramp there."""
         fem = self._fem
         self.eps_s = eps_s
         self.delta = np.zeros_like(self.X)
@@ -262,7 +263,10 @@ def equilibrium(S: Solid3D, x: np.ndarray, p: float, vt: float, *, tol: float = 
     """Newton's method on the volume-controlled equations from dofs x (nnode * 3) and
     pressure p (kPa) at cavity volume vt (mm^3): (x, p, iterations) at equilibrium (largest
     residual force below ``tol`` G r_o^2, volume within 1e-10 r_o^3), or None. A step that
-    turns a cell inside out or more than doubles the residual is halved (at most 6 times)."""
+    turns a cell inside out or more than doubles the residual is halved (at most 6 times).
+    The default ``tol`` is about 1 % of a nodal pressure force at p = 0.004 G on the
+    4-across mesh: pass a smaller one where the pressure or a load is that small (the
+    residual's floor is a few 1e-13 G r_o^2)."""
     G, ro = S.material.g_kpa, S.g.ro_mm
     free = S.dof1
 
@@ -272,11 +276,13 @@ def equilibrium(S: Solid3D, x: np.ndarray, p: float, vt: float, *, tol: float = 
         return R, g, A, S.volume(Uc) - vt
 
     R, g, A, ev = state(x, p)
-    for it in range(max_iter):
+    for it in range(max_iter + 1):
         if not np.all(np.isfinite(R)):
             return None
         if np.abs(R).max() < tol * G * ro ** 2 and abs(ev) < 1e-10 * ro ** 3:
             return x, p, it
+        if it == max_iter:
+            return None
         B = sp.bmat([[A, -g[:, None]], [-g[None, :], None]]).tocsc()
         try:
             d = spla.splu(B, permc_spec="COLAMD").solve(np.r_[-R, ev])
@@ -295,7 +301,6 @@ def equilibrium(S: Solid3D, x: np.ndarray, p: float, vt: float, *, tol: float = 
         else:
             return None
         x, p, R, g, A, ev = x1, p1, R1, g1, A1, ev1
-    return None
 
 
 def impose(S: Solid3D, U: np.ndarray, p: float, eps_s: float, *, steps: int = 8, tol=1e-7):
@@ -327,7 +332,9 @@ def trace(S: Solid3D, U: np.ndarray, p: float, dv: float, *, v_end: float,
     inflation) by 5 % of its change from the start to there, or the added volume reaches
     ``v_end`` (mm^3). A step that does not converge is halved, down to 1/16; then the trace
     ends ("stuck"). Equilibrium: largest residual force below ``tol`` G r_o^2 and the volume
-    within 1e-10 r_o^3. The first state is brought to equilibrium at its own volume."""
+    within 1e-10 r_o^3. The first state is brought to equilibrium at its own volume.
+    ``progress`` is called with each new row: (added volume mm^3, p kPa, asymmetry mm,
+    lateral displacement of the cap's top mm)."""
     import time
 
     ro = S.g.ro_mm
