@@ -15,9 +15,14 @@ part 2 follows the axisymmetric path there: this is the stroke it would trace.
    minimum: p/G against the axisymmetric model at the same volume, and how far from
    axisymmetric the shell is (largest spread around a ring, mm).
 
+Before that, in seconds, the consistency of the 3D model on a coarse cross-section (2
+across): its cavity volume against the axisymmetric model's, the ripple of the perfect
+shell around the ring, and the coupled model's forces at a random non-axisymmetric state
+against it as the cells around narrow (tests/test_solid3d.py asserts these).
+
 It takes 30-60 min (each Newton iteration factorises the 3D system, 18-27 k dofs).
 
-    ./dev bench bench_shell_3d [--n-phi 8] [--eps 1e-3] [--eps 2e-3]
+    ./dev bench bench_shell_3d [--n-phi 8] [--eps 1e-3] [--eps 2e-3] [--consistency-only]
 """
 
 from __future__ import annotations
@@ -26,9 +31,9 @@ import argparse
 import sys
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor
-
 import numpy as np
+
+from snapbench.design.shell.study import shell_pool
 
 THETA, TS_RATIO, RO = 46.0, 0.144, 10.0
 PAPER_P_MIN = 0.0163  # p_min/G of the paper's 3D model: 4.28 kPa at G = 262 kPa (main text)
@@ -43,6 +48,45 @@ def axisymmetric():
     g = Geometry(THETA, TS_RATIO * RO, ro_mm=RO)
     c = simulate(ShellModel(g, n_thick=4), keep_states=True)
     return c, thresholds(c)
+
+
+def consistency():
+    warnings.filterwarnings("ignore", module="felupe")
+    from snapbench.design.shell._coupled import CoupledModel
+    from snapbench.design.shell.geometry import Geometry
+    from snapbench.design.shell.model import simulate
+    from snapbench.design.shell.solid3d import Solid3D, against_coupled, equilibrium
+
+    g = Geometry(THETA, TS_RATIO * RO, ro_mm=RO)
+    print("consistency, 2 across (as tests/test_solid3d.py):")
+    for n_phi in (4, 8, 12):
+        S = Solid3D(g, n_thick=2, n_phi=n_phi, eps_s=0.0)
+        v_axi = S.axi.volume(np.zeros(S.axi.n))
+        print(f"  {n_phi:2d} cells around ({180 / n_phi:.1f} deg): stress-free cavity volume "
+              f"{S.v0 / v_axi - 1:+.1e} off the axisymmetric model's")
+    c = simulate(S.axi, until="pmax", keep_states=True)
+    k = len(c.infl["p"]) // 2
+    u_axi, p = c.states["infl"][k], float(c.infl["p"][k])
+    S = Solid3D(g, n_thick=2, n_phi=8, eps_s=0.0)
+    U = S.from_axisymmetric(u_axi)
+    x, p3, _ = equilibrium(S, U.ravel(), p, S.volume(U))
+    print(f"  8 around, the revolved inflation equilibrium at p/G {p:.5f}: 3D equilibrium "
+          f"{(p3 / p - 1) * 100:+.3f} %, ripple around the ring "
+          f"{S.asymmetry(x.reshape(-1, 3)) / RO:.1e} r_o")
+    for harmonic in (1, 3):
+        C = CoupledModel(S.axi, (0, harmonic))
+        rng = np.random.default_rng(harmonic)
+        y = C.embed(u_axi.ravel()[S.axi.dof1])
+        y[S.axi.n:] = 0.002 * RO * rng.standard_normal(C.n - S.axi.n)
+        w = rng.standard_normal(C.n)
+        e = {n_phi: against_coupled(Solid3D(g, n_thick=2, n_phi=n_phi, eps_s=0.0), C, y, w, p)
+             for n_phi in (12, 24, 48)}
+        for n_phi, (f, ld, v) in e.items():
+            print(f"  harmonics 0, {harmonic}, {n_phi} around ({180 / n_phi:.2f} deg): force "
+                  f"{f * 100:+.3f} %, load {ld:+.1e}, volume {v:+.1e}")
+        f1, f2 = e[24][0], e[48][0]
+        print(f"  harmonics 0, {harmonic}: force ratio 24/48 {f1 / f2:.2f}, Richardson "
+              f"{(4 * f2 - f1) / 3:+.1e}")
 
 
 def run3d(args):
@@ -65,7 +109,7 @@ def run3d(args):
     if got is None:
         return dict(n_phi=n_phi, eps=eps, error="no 3D equilibrium at the start")
     x, p_perfect, _ = got
-    try:  # increments of 1e-4 r_o: 1.25e-4 at once fails to converge here
+    try:  # increments of 1e-4 r_o: 1.25e-4 at once did not converge (one-off, 12 around)
         U, p, n_imp = impose(S, x.reshape(-1, 3), p_perfect, eps, steps=round(eps / 1e-4))
     except SolverError as e:
         return dict(n_phi=n_phi, eps=eps, error=str(e))
@@ -89,14 +133,19 @@ def main():
     ap.add_argument("--n-phi", type=int, default=8, help="hexahedra around the half circle")
     ap.add_argument("--eps", type=float, action="append",
                     help="cap shift / r_o (repeatable; default 1e-3 and 2e-3)")
+    ap.add_argument("--consistency-only", action="store_true",
+                    help="only the consistency checks (seconds)")
     a = ap.parse_args()
     eps_list = a.eps or [1e-3, 2e-3]
     t0 = time.perf_counter()
+    consistency()
+    if a.consistency_only:
+        return
     c, t = axisymmetric()
     print(f"(46 deg, 0.144), n_thick = 4: axisymmetric cycle in {c.seconds:.0f} s; "
           f"p_max/G {t['p_max_over_g']:.4f}, p_min/G {t['p_min_over_g']:.4f} "
           f"(paper {PAPER_P_MIN}) at V/r_o^3 {t['v_pmin_over_ro3']:.3f}", flush=True)
-    with ProcessPoolExecutor(min(2, len(eps_list))) as pool:
+    with shell_pool(min(2, len(eps_list))) as pool:
         runs = list(pool.map(run3d, [(a.n_phi, e, c) for e in eps_list]))
     dv, dp = c.defl["v"] / RO ** 3, c.defl["p"]
     for r in runs:

@@ -10,7 +10,8 @@ import pytest
 from snapbench.design.shell._coupled import CoupledModel
 from snapbench.design.shell.geometry import Geometry
 from snapbench.design.shell.model import simulate
-from snapbench.design.shell.solid3d import Solid3D, equilibrium, impose
+from snapbench.design.shell.solid3d import (Solid3D, against_coupled, equilibrium,
+                                            impose)
 
 warnings.filterwarnings("ignore", module="felupe")
 
@@ -54,7 +55,7 @@ def test_the_revolved_axisymmetric_equilibrium_is_a_3d_equilibrium(coarse):
     x, p, its = equilibrium(S, U.ravel(), p_axi, S.volume(U))
     assert p == pytest.approx(p_axi, rel=2e-3)
     assert np.abs(x - U.ravel()).max() < 1e-3 * S.g.ro_mm
-    # nothing breaks the symmetry but the cells' ripple around the ring (2e-5 r_o)
+    # nothing breaks the symmetry but the cells' ripple around the ring (1.7e-5 r_o)
     assert S.asymmetry(x.reshape(-1, 3)) < 1e-4 * S.g.ro_mm
     # the cap shift of S4.2 carried in: the same volume, the cap off the axis by eps_s r_o
     U2, p2, _ = impose(S, x.reshape(-1, 3), p, 2e-4, steps=2)
@@ -71,38 +72,15 @@ def test_the_coupled_models_forces_are_the_limit_of_the_3d_continuums(coarse, k)
     # cells interpolate the harmonic quadratically around, so they differ to second order in
     # the cells' width (measured: -0.14 %, -0.036 % for k = 1 and -1.2 %, -0.30 % for k = 3
     # at 7.5 and 3.75 deg; the volume to fourth order), and the limit that Richardson's
-    # extrapolation gives is the coupled model's (measured: within 2e-5)
+    # extrapolation gives is the coupled model's (bench_shell_3d --consistency-only: within 2e-5)
     S0, u_axi, p, _ = coarse
     C = CoupledModel(S0.axi, (0, k))
     rng = np.random.default_rng(k)
     x = C.embed(u_axi.ravel()[S0.axi.dof1])
     x[S0.axi.n:] = 0.002 * S0.g.ro_mm * rng.standard_normal(C.n - S0.axi.n)
     w = rng.standard_normal(C.n)
-    _, _, gc = C.tangent(x, p)
-    force, load = C.residual(x, p) @ w, gc @ w
-    err = []
-    for n_phi in (24, 48):
-        S = Solid3D(S0.g, n_thick=2, n_phi=n_phi, eps_s=0.0)
-
-        def field3d(y):
-            H = C.expand(y)  # (harmonic, node, (z, r, phi))
-            n2, ph = S.node2d, S.phi
-            out = np.zeros((len(S.X), 3))
-            for ih, kk in enumerate(C.harmonics):
-                c, s = np.cos(kk * ph), np.sin(kk * ph)
-                uz, ur, uf = H[ih, n2, 0] * c, H[ih, n2, 1] * c, H[ih, n2, 2] * s
-                # the 3D mesh's angle runs from +x towards -y: e_r, e_phi accordingly
-                out[:, 0] += ur * np.cos(ph) - uf * np.sin(ph)
-                out[:, 1] += -ur * np.sin(ph) - uf * np.cos(ph)
-                out[:, 2] += uz
-            return out
-
-        U, dU = field3d(x), field3d(w)
-        R3, g3 = S.equations(U, p, with_tangent=False)
-        f3, v3 = np.zeros(3 * len(S.X)), np.zeros(3 * len(S.X))
-        f3[S.dof1], v3[S.dof1] = R3, g3
-        err.append((f3 @ dU.ravel() / force - 1, v3 @ dU.ravel() / load - 1,
-                    S.volume(U) / C.volume(x) - 1))
+    err = [against_coupled(Solid3D(S0.g, n_thick=2, n_phi=n_phi, eps_s=0.0), C, x, w, p)
+           for n_phi in (24, 48)]
     (f1, l1, v1), (f2, l2, v2) = err
     assert 3.5 < f1 / f2 < 4.5  # second order
     assert abs((4 * f2 - f1) / 3) < 5e-5  # ... towards the coupled model's forces

@@ -167,9 +167,9 @@ class Solid3D:
         """The stress-free geometry: the revolved cross-section with the imperfection."""
         return self.X + self.delta
 
-    def _volume_derivatives(self, x):
-        """Gradient (nnode * 3) and Hessian (sparse) of the whole actuator's cavity volume
-        with respect to the nodal positions x."""
+    def _volume_derivatives(self, x, hessian=True):
+        """Gradient (nnode * 3) and Hessian (sparse; None without ``hessian``) of the whole
+        actuator's cavity volume with respect to the nodal positions x."""
         S, s = self._S, -2 * self._sign
         xf = x[self.faces]
         X_, Y_, Z_ = xf[..., 0], xf[..., 1], xf[..., 2]
@@ -180,6 +180,8 @@ class Solid3D:
         g = np.zeros((n, 3))
         for comp, gc in ((0, gx), (1, gy), (2, gz)):
             np.add.at(g[:, comp], self.faces, gc)
+        if not hessian:
+            return g.ravel(), None
         hzx = s * np.einsum("abc,fc->fab", S, Y_)  # d2/dz_a dx_b
         hzy = s * np.einsum("abc,fb->fac", S, X_)  # d2/dz_a dy_c
         hxy = s * np.einsum("abc,fa->fbc", S, Z_)  # d2/dx_b dy_c
@@ -210,7 +212,7 @@ class Solid3D:
         fem = self._fem
         self._set(U)
         r = 2 * np.asarray(fem.tools.fun([self.solid], self.field)).ravel()
-        g, H = self._volume_derivatives(self.Xs + U)
+        g, H = self._volume_derivatives(self.Xs + U, hessian=with_tangent)
         R = (r - p * g)[self.dof1]
         if not with_tangent:
             return R, g[self.dof1]
@@ -229,12 +231,28 @@ class Solid3D:
         c, s = np.cos(self.phi), -np.sin(self.phi)
         return np.c_[ur * c, ur * s, uz]
 
+    def from_harmonics(self, C, y: np.ndarray) -> np.ndarray:
+        """Nodal displacements (nnode, 3) of the coupled model ``C``'s state y
+        (:class:`._coupled.CoupledModel` on :attr:`axi`): its harmonics evaluated at every
+        node's angle."""
+        H = C.expand(y)  # (harmonic, node, (z, r, phi))
+        n2, ph = self.node2d, self.phi
+        out = np.zeros((len(self.X), 3))
+        for ih, k in enumerate(C.harmonics):
+            c, s = np.cos(k * ph), np.sin(k * ph)
+            uz, ur, uf = H[ih, n2, 0] * c, H[ih, n2, 1] * c, H[ih, n2, 2] * s
+            # this mesh's angle runs from +x towards -y: e_r, e_phi accordingly
+            out[:, 0] += ur * np.cos(ph) - uf * np.sin(ph)
+            out[:, 1] += -ur * np.sin(ph) - uf * np.cos(ph)
+            out[:, 2] += uz
+        return out
+
     def asymmetry(self, U: np.ndarray) -> float:
         """Largest departure from axisymmetry of the displacements U (mm, from the imperfect
         geometry, so the imperfection itself does not count): over the rings of nodes that
         share a cross-section node, the largest spread (max - min) around the ring of the
         cylindrical components (r, phi, z). The discretisation leaves a ripple with the
-        cells' period even on the perfect shell (2e-5 r_o at 8 cells around)."""
+        cells' period even on the perfect shell (1.7e-5 r_o at 8 cells around)."""
         c, s = np.cos(self.phi), -np.sin(self.phi)
         comp = np.c_[U[:, 0] * c + U[:, 1] * s, -U[:, 0] * s + U[:, 1] * c, U[:, 2]]
         comp[self.rz[:, 0] < 1e-9 * self.g.ro_mm, :2] = 0.0  # the axis: no direction
@@ -243,6 +261,20 @@ class Solid3D:
         np.maximum.at(hi, self.node2d, comp)
         np.minimum.at(lo, self.node2d, comp)
         return float((hi - lo).max())
+
+
+def against_coupled(S: Solid3D, C, x: np.ndarray, w: np.ndarray, p: float) -> tuple:
+    """The coupled model ``C`` (on ``S.axi``) at its state x against this 3D model on the
+    same displacement field, along the direction w (both in C's dofs) at pressure p:
+    relative differences (3D / coupled - 1) of the generalised force R . w, of the pressure
+    load (dV/du) . w, and of the cavity volume."""
+    U, dU = S.from_harmonics(C, x), S.from_harmonics(C, w)
+    R3, g3 = S.equations(U, p, with_tangent=False)
+    f3, v3 = np.zeros(U.size), np.zeros(U.size)
+    f3[S.dof1], v3[S.dof1] = R3, g3
+    _, _, gc = C.tangent(x, p)
+    return (f3 @ dU.ravel() / (C.residual(x, p) @ w) - 1, v3 @ dU.ravel() / (gc @ w) - 1,
+            S.volume(U) / C.volume(x) - 1)
 
 
 @dataclass
