@@ -221,3 +221,21 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str) -> Non
     ax.set_xlabel("time (s)")
     ax.set_ylabel("supply pressure (kPa)")
     _save(fig, path)
+
+
+def pv_family_figure(curves: list[tuple], path: str, title: str = "") -> None:
+    """Fig. 4E: the measured PV curves of several actuators on one axis, each in its colour
+    with its thresholds marked. ``curves``: (name, volume_ul, p_kpa, analysis) each."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), constrained_layout=True)
+    for i, (name, v, p, analysis) in enumerate(curves):
+        c = f"C{i % 10}"
+        ax.plot(np.asarray(v), np.asarray(p), lw=0.6, color=c, alpha=0.8, label=name)
+        for key, vkey, mk in (("p_max_kpa", "dv_pmax_ul", "^"), ("p_min_kpa", "dv_pmin_ul", "v")):
+            if analysis.get(key) is not None and analysis.get(vkey) is not None:
+                ax.plot(analysis[vkey], analysis[key], mk, color=c, mec="k", ms=7)
+    ax.set_xlabel("volume ΔV (µL)")
+    ax.set_ylabel("pressure p (kPa)")
+    ax.set_title(title or "measured PV curves (▲ p_max, ▼ p_min)")
+    ax.legend(fontsize=8, ncol=2)
+    _save(fig, path)

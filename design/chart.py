@@ -31,6 +31,8 @@ QUANTITIES = {
     "p_min": ("p_min_over_g", r"$p_{min}/G$", False),
     "dv": ("v_max_over_ro3", r"$\Delta V_{max}/r_o^3$ (isochoric, inflation)", True),
     "dv_min": ("v_min_over_ro3", r"$\Delta V_{min}/r_o^3$ (isochoric, deflation)", True),
+    "v_pmax": ("v_pmax_over_ro3", r"$V|_{p_{max}}/r_o^3$ (volume at $p_{max}$)", False),
+    "v_pmin": ("v_pmin_over_ro3", r"$V|_{p_{min}}/r_o^3$ (volume at $p_{min}$)", False),
     "dy": ("dy_states_over_ro", r"$(y|_{p_{min}} - y|_{p_{max}})/r_o$", False),
     "du": ("du_pmin_over_g_ro3", r"$\Delta U_{min}/(G r_o^3)$", False),
     "p_ratio": (None, r"$p_{min}/p_{max}$", False),

@@ -41,9 +41,13 @@ class Actuator:
 
 
 def allowed(chart, g_kpa: float, *, stroke_min: float = 0.35, dtheta_max: float = 0.002,
-            dts_max: float = 1.0, supply_kpa: float = 60.0, n: int = 121) -> dict:
+            dts_max: float = 1.0, supply_kpa: float = 60.0, n: int = 121,
+            p_min_floor_kpa: float = 0.0, inset=(0.0, 0.0)) -> dict:
     """Raster points of the chart that satisfy the geometric constraints, with their
-    thresholds in kPa: arrays theta, ts, p_max, p_min."""
+    thresholds in kPa: arrays theta, ts, p_max, p_min. ``p_min_floor_kpa``: the least p_min
+    (a p_min at 0 kPa would need a vacuum to reset); ``inset`` (degrees, t_s/r_o): the chart
+    must also hold the points that far away on either axis (a geometry whose manufacturing
+    errors can take it off the chart's data is not placed)."""
     T, S, pmax = chart.field("p_max", n)
     pmin = chart.field("p_min", n)[2]
     dy = chart.field("dy", n)[2] if "dy" in chart.quantities else np.full_like(pmax, np.nan)
@@ -51,9 +55,14 @@ def allowed(chart, g_kpa: float, *, stroke_min: float = 0.35, dtheta_max: float 
     dts = S[1, 0] - S[0, 0]
     d_theta = np.gradient(pmax, dth, axis=1)
     d_ts = np.gradient(pmax, dts, axis=0)
-    ok = (np.isfinite(pmax) & np.isfinite(pmin) & (pmin > 0) & (pmax > pmin)
+    ok = (np.isfinite(pmax) & np.isfinite(pmin) & (pmin > 0)
+          & (pmin * g_kpa >= p_min_floor_kpa) & (pmax > pmin)
           & (np.abs(d_theta) < dtheta_max) & (np.abs(d_ts) < dts_max)
           & (dy >= stroke_min) & (pmax * g_kpa <= supply_kpa))
+    if any(inset):
+        a, b = inset
+        for dt, ds in ((a, b), (a, -b), (-a, b), (-a, -b)):
+            ok &= np.isfinite(chart.value("p_max", T + dt, S + ds))
     return {"theta": T[ok], "ts": S[ok], "p_max": pmax[ok] * g_kpa, "p_min": pmin[ok] * g_kpa}
 
 

@@ -255,3 +255,42 @@ def plot_preisach(chart, actuators, g_kpa: float, path: str | Path, *, candidate
     ax.legend(fontsize=7, loc="upper left", markerscale=3)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def plot_yield(results: dict, path: str | Path) -> None:
+    """The yield of each placement with its 95 % interval, and the neighbouring thresholds
+    that most often ended too close in the builds that failed. ``results``: placement name ->
+    :meth:`closedloop.YieldResult.as_dict`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True,
+                               gridspec_kw={"width_ratios": [1, 2]})
+    names = list(results)
+    for i, name in enumerate(names):
+        p, lo, hi = results[name]["yield"]
+        a.bar(i, 100 * p, color=f"C{i}", alpha=0.8)
+        a.errorbar(i, 100 * p, yerr=[[100 * (p - lo)], [100 * (hi - p)]], color="k",
+                   capsize=6)
+        a.text(i, 100 * p / 2, f"{100 * p:.1f} %", ha="center", color="w", fontsize=9)
+    a.set_xticks(range(len(names)), names)
+    a.set_ylim(0, 105)
+    a.set_ylabel("builds that play the melody (%)")
+    a.set_title(f"yield, {results[names[0]]['builds']} builds each (95 % interval)", fontsize=9)
+    rows = []
+    for i, name in enumerate(names):
+        for pair, k in list(results[name]["failing_pairs"].items())[:6]:
+            rows.append((f"{name}: {pair}", k, f"C{i}"))
+    if rows:
+        b.barh(range(len(rows)), [r[1] for r in rows], color=[r[2] for r in rows], alpha=0.8)
+        b.set_yticks(range(len(rows)), [r[0] for r in rows], fontsize=8)
+        b.invert_yaxis()
+        b.set_xlabel("failed builds in which this pair ended closer than the gap")
+    else:
+        b.text(0.5, 0.5, "no build failed", ha="center", va="center", transform=b.transAxes)
+        b.set_axis_off()
+    b.set_title("where the failed builds went wrong", fontsize=9)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

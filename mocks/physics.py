@@ -180,13 +180,16 @@ def synthetic_curve(
     stroke_mm: float = 6.0,
     folds: int = 1,
     points: int = 400,
+    slope_up: float | None = None,
 ) -> PVCurve:
     """A smooth S-shaped PV curve with the given thresholds and volumes.
 
     Isobaric thresholds p_max (at volume v_pmax on the retracted branch) and p_min (at v_pmin on
     the extended branch); isochoric snaps at v_up (▶) and v_down (◀). ``folds`` > 1 adds
     intermediate branches (a curve with several snaps, Fig. 3A sample 4). The apex rises by
-    ``stroke_mm`` between the retracted and extended branch.
+    ``stroke_mm`` between the retracted and extended branch. ``slope_up`` (kPa/µL): how fast
+    the everted shell stiffens past the inflation snap (default: as the 10 mm actuator of Fig.
+    2A, back at p_max some 180 µL later).
     """
     if not p_max > 0:
         raise PhysicsError(f"p_max ({p_max:g} kPa) must be positive: the actuator snaps on "
@@ -214,7 +217,8 @@ def synthetic_curve(
     k_hi = (p_after_up - p_min) / (v_up - v_pmin) ** 2
     # beyond the inflation snap the everted shell stiffens slowly (Fig. 2A): it is back at
     # p_max some 180 µL later, which is the isobaric end point of the snap
-    slope_up = 0.03 * p_max / 13.29
+    if slope_up is None:
+        slope_up = 0.03 * p_max / 13.29
 
     def extended(v):
         lo = p_min + (p_dn_target - p_min) * ((v_pmin - v) / (v_pmin - v_down)) ** 2

@@ -96,38 +96,58 @@ def _row(res: dict, source) -> dict:
             "p_min_std_kpa": res.get("p_min_std_kpa") or 0.0, "source": str(source)}
 
 
-def _characterise_sim(cfg, piano: dict, out: str, cycles: int, yes: bool, overwrite: bool):
-    """PV-characterise every simulated piano actuator (one run file each, beside ``out``);
-    (thresholds, the conditioned actuators for the line)."""
+def sim_models(piano: dict) -> dict:
+    """The simulated piano's actuators: ``{note: (p_max, p_min)}`` (kPa) -> {note: (model,
+    PV run volume in µL)}."""
+    from ..mocks.physics import ActuatorModel, synthetic_curve
+
+    return {n: (ActuatorModel(synthetic_curve(pmax, pmin), name=n), PV_VOLUME_UL)
+            for n, (pmax, pmin) in piano.items()}
+
+
+def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwrite: bool,
+                     meta: dict | None = None):
+    """PV-characterise every simulated actuator (``models``: {note: (ActuatorModel, PV volume
+    µL)}), one run file each beside ``out`` (``OUT.NOTE.pv.h5``); (thresholds, the conditioned
+    actuators for the line). ``meta``: per note, what the run file records as the truth."""
     import os
 
-    from ..mocks.physics import ActuatorModel, synthetic_curve
     from ..protocols import registry
     from ..protocols.engine import Answers
     from ..protocols.pv import PVParams
     from ..protocols.runner import run_protocol
 
     stem = Path(out).with_suffix("")
-    paths = {n: Path(f"{stem}.{n}.pv.h5") for n in piano}
+    paths = {n: Path(f"{stem}.{n}.pv.h5") for n in models}
     for p in paths.values():
         if p.exists() and not overwrite:
             raise BadInput(f"{p} exists (an earlier characterisation): --overwrite replaces it")
     th, line = {}, {}
-    for note, (pmax, pmin) in piano.items():
-        act = ActuatorModel(synthetic_curve(pmax, pmin), name=note)
+    for note, (act, volume) in models.items():
         if os.path.exists(paths[note]):
             os.unlink(paths[note])
         click.echo(f"characterising {note} (PV, {cycles} cycles) -> {paths[note]}", err=True)
+        truth = (meta or {}).get(note) or {"p_max": act.curve.p_max, "p_min": act.curve.p_min}
         res = run_protocol(registry.get("pv"), paths[note], cfg,
-                           PVParams(volume_ul=PV_VOLUME_UL, cycles=cycles),
+                           PVParams(volume_ul=volume, cycles=cycles),
                            answers=Answers(yes=yes, ask=input),
                            sim_options={"actuator": act},
-                           actuator_meta={"id": f"sim piano {note}",
-                                          "simulated": {"p_max": pmax, "p_min": pmin}},
+                           actuator_meta={"id": f"sim piano {note}", "simulated": truth},
                            progress=False).analysis
         th[note] = _row(res, paths[note])
         line[note] = act  # the same actuator, conditioned by its characterisation
     return th, line
+
+
+def piano_params(notes, th: dict, sig, levels, s_max, s_min, step_s: float, gap_kpa: float):
+    """The piano protocol's parameters for a planned performance."""
+    from ..protocols.piano import PianoParams
+
+    steps = [list(x) for x in list(sig.preparation) + list(sig.performance)]
+    return PianoParams(notes=tuple(notes), thresholds=th, steps=tuple(steps),
+                       levels_kpa=tuple(levels), preparation_steps=len(sig.preparation),
+                       preparation_notes=tuple(sig.preparation_notes), s_max=tuple(s_max),
+                       s_min=tuple(s_min), step_s=step_s, gap_kpa=gap_kpa)
 
 
 def show_piano(res: dict | None, as_json: bool, path) -> None:
@@ -184,7 +204,6 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
     """
     from ..design.performance import Measured, Refused, plan_performance
     from ..instruments.config import load
-    from ..protocols.piano import PianoParams
 
     notes = _melody(melody, notes_text, midi)
     if common.get("resume_file"):
@@ -207,8 +226,8 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
         from .common import writable_file
 
         writable_file(out, "--out", (".h5", ".hdf5"))
-        th, line = _characterise_sim(cfg, piano, out, pv_cycles, common["yes"],
-                                     common["overwrite"])
+        th, line = characterise_sim(cfg, sim_models(piano), out, pv_cycles, common["yes"],
+                                    common["overwrite"])
     else:
         raise BadInput("the actuators' thresholds are needed: --thresholds FILE.json or "
                        "--pv NOTE=RUN.h5 for each")
@@ -220,13 +239,9 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
     except Refused as e:
         click.echo(f"refused: {e}; the valve has not moved", err=True)
         sys.exit(EXIT_NO_SOLUTION)
-    steps = [list(s) for s in list(sig.preparation) + list(sig.performance)]
 
     def params(cfg):
-        return PianoParams(notes=tuple(notes), thresholds=th, steps=tuple(steps),
-                           levels_kpa=tuple(levels), preparation_steps=len(sig.preparation),
-                           preparation_notes=tuple(sig.preparation_notes), s_max=tuple(s_max),
-                           s_min=tuple(s_min), step_s=step_s, gap_kpa=gap_kpa)
+        return piano_params(notes, th, sig, levels, s_max, s_min, step_s, gap_kpa)
 
     def with_line(cfg, options, meta):
         if line is None:
@@ -250,14 +265,16 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
         sys.exit(EXIT_NO_SOLUTION)
 
 
-def _export_midi(path) -> None:
+def _export_midi(path, echo: bool = True) -> Path:
     from ..design.sequence.melodies import write_performance
     from ..protocols import runfile
     from ..protocols.piano import key_events
 
     mid = Path(path).with_suffix(".mid")
     n = write_performance(mid, key_events(runfile.read(path)))
-    click.echo(f"MIDI: {mid} ({n} notes)")
+    if echo:
+        click.echo(f"MIDI: {mid} ({n} notes)")
+    return mid
 
 
 SHOW["piano"] = show_piano

@@ -1,0 +1,375 @@
+"""`snapbench demo`: the closed loop, from a melody to a verified performance, with the yield
+of the design under manufacturing scatter (#10)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from .common import EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm, pressure_kpa
+
+STEPS = 6
+
+
+def _percent(text: str, name: str) -> float:
+    t = (text or "").strip()
+    try:
+        v = float(t[:-1]) / 100 if t.endswith("%") else float(t)
+    except ValueError:
+        v = float("nan")
+    if not 0 <= v < 1:
+        raise BadInput(f"{name} {text!r}: give a share such as 5% or 0.05")
+    return v
+
+
+def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_kpa: float):
+    """A built actuator's PV curve: its thresholds, and the isochoric snap volumes and the
+    volumes at p_max and p_min the chart gives at its geometry (µL); the path between them is
+    :func:`..mocks.physics.synthetic_curve`'s S-curve, so that only what the chart knows is
+    taken from it. Returns (curve, the PV run's volume in µL)."""
+    import numpy as np
+
+    from ..mocks.physics import synthetic_curve
+
+    ro3 = ro_mm ** 3  # mm^3 = µL
+    q = {k: float(chart.value(k, theta, ts)) * ro3 for k in ("dv", "dv_min", "v_pmax", "v_pmin")}
+    up = q["dv"]
+    down = q["dv_min"] if 0 < q["dv_min"] < 0.9 * up else 0.6 * up
+    # where the chart's volumes break the S-curve's order (a shell whose p_min lies past its
+    # inflation snap), keep them inside it: the thresholds are what the performance uses
+    v_pmin = min(max(q["v_pmin"], down + 0.2 * (up - down)), up - 0.2 * (up - down))
+    v_pmax = min(q["v_pmax"], 0.9 * up)
+    # past the snap the everted shell stiffens back to p_max by twice the snap volume: the
+    # scale of Fig. 2A's, whatever the actuator's size
+    p_after = p_min + 0.45 * (p_max * (up / v_pmax) * np.exp(1 - up / v_pmax) - p_min)
+    curve = synthetic_curve(p_max, p_min, v_pmax=v_pmax, v_up=up, v_pmin=v_pmin, v_down=down,
+                            v_end=2.5 * up, slope_up=max(p_max - p_after, 0.0) / up)
+    # the PV run goes 30 % past the snap, less where its preconditioning (50 % beyond the
+    # range) would take the everted shell near the rig's 60 kPa ceiling
+    v, p, _ = curve.branch_arrays(curve.n_branches - 1)
+    over = v[(v > up) & (p > 0.85 * ceiling_kpa)]
+    volume = min(1.3 * up, (over[0] if over.size else np.inf) / 1.5)
+    if volume < 1.05 * up:
+        raise BadInput(f"an actuator with p_max {p_max:.1f} kPa cannot be characterised past "
+                       f"its snap below the rig's {ceiling_kpa:g} kPa ceiling")
+    return curve, float(np.floor(volume))
+
+
+def _stop(doc: dict, as_json: bool, step: int, what: str, why: str) -> None:
+    doc.update(correct=False, stopped={"step": step, "what": what, "reason": why})
+    click.echo(f"step {step}/{STEPS} ({what}): {why}", err=True)
+    if as_json:
+        click.echo(json.dumps(doc))
+    sys.exit(EXIT_NO_SOLUTION)
+
+
+@cli.command("demo", short_help="The closed loop: melody, design, build, characterise, play.")
+@click.option("--melody", default=None, help="A built-in melody (default ode-to-joy).")
+@click.option("--notes", "notes_text", default=None, help='The melody as notes, "B4 B4 C5".')
+@click.option("--midi", default=None, type=click.Path(dir_okay=False),
+              help="A monophonic MIDI file.")
+@click.option("--material", default="pdms", show_default=True,
+              type=click.Choice(["pdms", "dragon-skin-30"]), help="Actuator material (sets G).")
+@RO
+@click.option("--placement", default="robust", show_default=True,
+              type=click.Choice(["robust", "rules"]),
+              help="Thresholds placed to maximise the yield, or by the paper's rules (S8).")
+@click.option("--g-scatter", "g_text", default="5%", show_default=True,
+              help="Standard deviation of each casting's G (PDMS mixing and curing, S2.2).")
+@click.option("--machining", "mach_text", default="10um", show_default=True,
+              help="The mould's machining accuracy (S2.1, S4.2).")
+@click.option("--alignment", "align_text", default="10um", show_default=True,
+              help="The largest offset of the mould halves (alignment pins, S2.1).")
+@click.option("--nominal", is_flag=True,
+              help="Build the demo's actuators exactly as designed (the yield keeps the scatter).")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**32 - 1),
+              help="Seed of the build's scatter (the yield's builds use seed + 1).")
+@click.option("--yield", "builds", default=1000, show_default=True,
+              type=click.IntRange(0, 1_000_000),
+              help="Builds of each placement in the yield Monte Carlo (0: none).")
+@click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256),
+              help="Local processes for the Monte Carlo (small runs stay in this process).")
+@click.option("--scheduler", default=None,
+              help="A dask.distributed scheduler (tcp://HOST:PORT) for the Monte Carlo.")
+@click.option("--play-gap", "play_text", default="0.5kPa", show_default=True,
+              help="Least separation of two measured thresholds the valve can play between.")
+@click.option("--supply", "supply_text", default="60kPa", show_default=True,
+              help="Highest pressure the supply delivers.")
+@click.option("--pv-cycles", default=3, show_default=True, type=click.IntRange(1, 100),
+              help="PV cycles characterising each built actuator.")
+@click.option("--step", "step_s", default=0.25, show_default=True,
+              type=click.FloatRange(0.02, 60), help="Time each signal step is held, s.")
+@click.option("--out", "folder", required=True, type=click.Path(file_okay=False),
+              help="Folder for the run files, figures, MIDI and report.html (created).")
+@click.option("--overwrite", is_flag=True, help="Replace an earlier demo in --out.")
+@JSON
+@STUDY
+def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_text,
+         align_text, nominal, seed, builds, workers, scheduler, play_text, supply_text,
+         pv_cycles, step_s, folder, overwrite, as_json, study):
+    """The paper's chain on the simulated rig, end to end (#10):
+
+    \b
+    1. threshold orderings that play the melody (#2);
+    2. thresholds and geometries from the selection chart (#5): --placement robust maximises
+       the yield under the tolerances, rules keeps S8's 1.8 kPa gap and sensitivity limits;
+    3. "manufacture": each actuator's G and geometry drawn with the tolerances (--g-scatter,
+       --machining, --alignment; --nominal for none), its thresholds and volumes read off the
+       chart at the geometry it really has;
+    4. a PV characterisation of every actuator on the simulated rig (#4);
+    5. the measured orderings checked, the signal planned and played (#7);
+    6. the yield: --yield builds of both placements on the same draws, the share that plays
+       the melody exactly, with a 95 % interval and the pairs that fail most.
+
+    Writes FOLDER/report.html (one self-contained file: the chart with the designs, the
+    Preisach plane, the measured PV curves, the performance against the melody, the yield,
+    the MIDI) beside the run files and figures. A melody no orderings play stops after step
+    1 with the witness; one whose thresholds cannot be placed in the supply's range stops
+    after step 2, before anything is built or moves.
+
+    Exit status: 0 the melody played exactly, 1 stopped or a note wrong, 2 bad input.
+    """
+    from ..design import closedloop as cl
+    from ..design.demonstrator import MATERIALS, TABLE_S5, DemonstratorError
+    from ..design.sequence import solver as sequence
+    from .design_shell import load_chart
+    from .run_piano import _melody
+
+    t0 = time.monotonic()
+    notes = _melody(melody or (None if notes_text or midi else "ode-to-joy"), notes_text, midi)
+    tol = cl.Tolerances(_percent(g_text, "--g-scatter"),
+                        length_mm(mach_text, "--machining", positive=False),
+                        length_mm(align_text, "--alignment", positive=False),
+                        cl.MEAS_SIGMA_KPA)
+    try:
+        tol.check()
+    except DemonstratorError as e:
+        raise BadInput(str(e)) from None
+    play_gap = pressure_kpa(play_text, "--play-gap", positive=True)
+    supply = pressure_kpa(supply_text, "--supply", positive=True)
+    ro = length_mm(ro_text, "--ro")
+    if scheduler and not scheduler.startswith(("tcp://", "tls://")):
+        raise BadInput(f"--scheduler {scheduler!r}: give an address such as tcp://HOST:8786")
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {folder}: is a file; give a folder")
+    if (out / "report.html").exists() and not overwrite:
+        raise BadInput(f"--out {folder} holds an earlier demo: choose another folder or pass "
+                       "--overwrite")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise BadInput(f"--out {folder}: cannot create it ({e.strerror or e})") from None
+    chart = load_chart(study)
+    g_kpa = MATERIALS[material]
+    say = lambda s: click.echo(s, err=True)  # noqa: E731
+    doc: dict = {"intended": list(notes), "played": [], "correct": False,
+                 "material": material, "g_kpa": g_kpa, "ro_mm": ro, "placement": placement,
+                 "tolerances": vars(tol), "nominal": nominal, "seed": seed,
+                 "report": str(out / "report.html")}
+    report = {"doc": doc, "figures": {}, "steps": []}
+
+    # 1. qualitative design
+    res = sequence.solve(list(notes), max_solutions=1)
+    if not res.feasible:
+        why = sequence.explain_unplayable(list(notes)) or "no solution"
+        doc["witness"] = why
+        _stop(doc, as_json, 1, "orderings", "no threshold ordering plays this melody: "
+              + " ".join(why.splitlines()[:2]))
+    sol = res.solutions[0]
+    doc.update(s_max=list(sol.s_max), s_min=list(sol.s_min))
+    say(f"step 1/{STEPS} (orderings): s_max {' < '.join(map(str, sol.s_max))}; "
+        f"s_min {' < '.join(map(str, sol.s_min))}")
+
+    # 2. placement and geometry
+    inset = tol.reach(ro)
+    designs, why = {}, {}
+    try:
+        designs["rules"], relax = cl.rules_placement(chart, sol.s_max, sol.s_min, g_kpa,
+                                                     supply_kpa=supply, inset=inset,
+                                                     floor_kpa=play_gap / 2)
+        doc["rules_relaxed"] = relax
+    except DemonstratorError as e:
+        why["rules"] = str(e)
+    try:
+        designs["robust"] = cl.robust_placement(chart, sol.s_max, sol.s_min, g_kpa, ro, tol,
+                                                gap_kpa=play_gap, supply_kpa=supply,
+                                                start=designs.get("rules"))
+    except DemonstratorError as e:
+        why["robust"] = str(e)
+    if placement not in designs:
+        _stop(doc, as_json, 2, "placement", f"the thresholds cannot be placed: "
+              f"{why[placement]}; nothing was built and nothing moved")
+    acts = designs[placement]
+    doc["designs"] = {k: [a.__dict__ for a in v] for k, v in designs.items()}
+    relaxed = (f" (sensitivity limits x{doc['rules_relaxed']:g})"
+               if doc.get("rules_relaxed", 1) != 1 else "")
+    say(f"step 2/{STEPS} (placement, {placement}{relaxed if placement == 'rules' else ''}): "
+        + ", ".join(f"{a.name} {a.p_max_kpa:.1f}/{a.p_min_kpa:.1f} kPa" for a in acts))
+
+    # 3. manufacture
+    draws = cl.Draws.sample(1, len(acts), seed)
+    built = cl.build(chart, acts, g_kpa, ro, cl.Tolerances.none() if nominal else tol, draws)
+    from ..instruments.config import load
+    from ..mocks.physics import ActuatorModel
+
+    cfg = load("sim")
+    models, truth = {}, {}
+    for i, a in enumerate(acts):
+        pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
+        curve, volume = _curve(chart, built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax,
+                               pmin, cfg.valve.max_kpa)
+        models[a.name] = (ActuatorModel(curve, name=a.name), volume)
+        truth[a.name] = {"p_max": pmax, "p_min": pmin, "g_kpa": float(built.g_kpa[0, i]),
+                         "theta_deg": float(built.theta_deg[0, i]),
+                         "ts_over_ro": float(built.ts_over_ro[0, i])}
+    say(f"step 3/{STEPS} (manufacture{', nominal' if nominal else f', seed {seed}'}): G "
+        + ", ".join(f"{n} {t['g_kpa']:.0f}" for n, t in truth.items()) + " kPa")
+
+    # 4. characterisation
+    from .run_piano import characterise_sim
+
+    perf = out / "piano.h5"
+    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, True, meta=truth)
+    lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
+    if lost:
+        _stop(doc, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
+              "p_max or p_min (their run files say more)")
+    doc["actuators"] = [{"name": a.name, "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
+                         "p_max_kpa_design": a.p_max_kpa, "p_min_kpa_design": a.p_min_kpa,
+                         "p_max_kpa_true": truth[a.name]["p_max"],
+                         "p_min_kpa_true": truth[a.name]["p_min"],
+                         "g_kpa_true": truth[a.name]["g_kpa"],
+                         "p_max_kpa_measured": th[a.name]["p_max_kpa"],
+                         "p_min_kpa_measured": th[a.name]["p_min_kpa"],
+                         "pv_run": str(th[a.name]["source"])} for a in acts]
+    say(f"step 4/{STEPS} (characterisation): measured "
+        + ", ".join(f"{n} {r['p_max_kpa']:.2f}/{r['p_min_kpa']:.2f}" for n, r in th.items())
+        + " kPa")
+    _figures(report, chart, designs, acts, placement, g_kpa, sol, th, out)
+
+    # 6 first: the yield is independent of the performance, and the report wants it either way
+    if builds:
+        _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds,
+               seed, workers, scheduler, out, say)
+
+    # 5. the performance
+    outcome = _perform(report, notes, th, line, cfg, perf, play_gap, step_s, say)
+    doc["seconds"] = round(time.monotonic() - t0, 1)
+    from ..report import write_report
+
+    write_report(out / "report.html", report)
+    if as_json:
+        click.echo(json.dumps(doc))
+    else:
+        _show(doc)
+    if outcome is None or not doc["correct"]:
+        sys.exit(EXIT_NO_SOLUTION)
+
+
+def _figures(report, chart, designs, acts, placement, g_kpa, sol, th, out: Path) -> None:
+    from ..analysis.figures import pv_family_figure
+    from ..design.demonstrator import allowed
+    from ..design.figures import plot_chart, plot_preisach
+    from ..protocols import runfile
+
+    other = [(f"{a.name} ({k})", a.theta_deg, a.ts_over_ro) for k, v in designs.items()
+             if k != placement for a in v]
+    f = report["figures"]
+    f["chart"] = out / "chart.png"
+    plot_chart(chart, f["chart"], markers=[(a.name, a.theta_deg, a.ts_over_ro) for a in acts],
+               reference=other, g_kpa=g_kpa)
+    f["preisach"] = out / "preisach.png"
+    plot_preisach(chart, acts, g_kpa, f["preisach"], candidates=allowed(chart, g_kpa),
+                  s_max=sol.s_max, s_min=sol.s_min)
+    curves = []
+    for a in acts:
+        run = runfile.read(th[a.name]["source"])
+        m = run.measurement()
+        res = run.analysis or {}
+        curves.append((a.name, m["volume_ul"], m["p_kpa"], res))
+    f["pv"] = out / "pv.png"
+    pv_family_figure(curves, str(f["pv"]), "measured PV curves of the built actuators (Fig. 4E)")
+
+
+def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds, seed,
+           workers, scheduler, out: Path, say) -> None:
+    from ..design import closedloop as cl
+    from ..design.figures import plot_yield
+
+    draws = cl.Draws.sample(builds, len(sol.s_max), seed + 1)
+    t = time.monotonic()
+    results = {}
+    with cl.executor(builds, workers, scheduler) as ex:
+        for name, acts in designs.items():
+            b = cl.build(chart, acts, g_kpa, ro, tol, draws)
+            results[name] = cl.yield_of(notes, acts, b, sol.s_max, sol.s_min, tol=tol,
+                                        gap_kpa=play_gap, high_kpa=supply,
+                                        executor=ex).as_dict()
+    doc = report["doc"]
+    doc["yield"] = {k: v["yield"] for k, v in results.items()}
+    doc["yield_detail"] = results
+    report["figures"]["yield"] = out / "yield.png"
+    plot_yield(results, report["figures"]["yield"])
+    say(f"step 6/{STEPS} (yield, {builds} builds each, {time.monotonic() - t:.1f} s): "
+        + "; ".join(f"{k} {100 * v['yield'][0]:.1f} % [{100 * v['yield'][1]:.1f}, "
+                    f"{100 * v['yield'][2]:.1f}]" for k, v in results.items()))
+
+
+def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
+    from ..design.performance import Measured, Refused, plan_performance
+    from ..protocols import registry, runfile
+    from ..protocols.engine import Answers
+    from ..protocols.piano import key_events
+    from ..protocols.runner import run_protocol
+    from .run_piano import _export_midi, piano_params
+    from .running import sim_setup
+
+    doc = report["doc"]
+    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
+                            r["p_min_std_kpa"]) for n, r in th.items()}
+    try:
+        sig, levels, s_max, s_min = plan_performance(notes, measured, gap_kpa=play_gap,
+                                                     high_kpa=cfg.valve.max_kpa)
+    except Refused as e:
+        doc["stopped"] = {"step": 5, "what": "performance", "reason": f"refused: {e}"}
+        say(f"step 5/{STEPS} (performance): refused: {e}; the valve has not moved")
+        return None
+    params = piano_params(notes, th, sig, levels, s_max, s_min, step_s, play_gap)
+    options, meta = sim_setup(cfg, None, ())
+    outcome = run_protocol(registry.get("piano"), perf, cfg, params,
+                           answers=Answers(yes=True), progress=False,
+                           sim_options={**options, "line_actuators": line},
+                           actuator_meta={**meta, "piano": {n: [r["p_max_kpa"], r["p_min_kpa"]]
+                                                            for n, r in th.items()}})
+    res = outcome.analysis
+    doc.update(correct=bool(res["correct"]), played=res["played"],
+               measured_s_max=list(s_max), measured_s_min=list(s_min), steps=res["steps"],
+               performance_run=str(perf))
+    midi = _export_midi(perf, echo=False)
+    doc["midi"] = str(midi)
+    report["figures"]["piano"] = perf.with_name("piano.png")
+    registry.get("piano").figure(runfile.read(perf), res, str(report["figures"]["piano"]))
+    report["keys"] = key_events(runfile.read(perf))
+    say(f"step 5/{STEPS} (performance): {len(res['played'])} of {len(notes)} notes, "
+        + ("every note correct" if res["correct"] else
+           f"differs from note {(res['first_wrong_note'] or 0) + 1}"))
+    return outcome
+
+
+def _show(doc: dict) -> None:
+    n = len(doc["intended"])
+    click.echo(f"{'played' if doc['correct'] else 'did not play'} {n} notes"
+               + (" exactly" if doc["correct"] else f" ({len(doc['played'])} sounded)")
+               + f"; {doc['placement']} placement, {doc['material']}")
+    for a in doc.get("actuators", []):
+        click.echo(f"  {a['name']:4} theta {a['theta_deg']:5.2f} deg  t_s/r_o "
+                   f"{a['ts_over_ro']:.4f}  measured p_max {a['p_max_kpa_measured']:6.2f}  "
+                   f"p_min {a['p_min_kpa_measured']:5.2f} kPa")
+    for k, (p, lo, hi) in doc.get("yield", {}).items():
+        click.echo(f"yield ({k}): {100 * p:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]")
+    click.echo(f"report: {doc['report']}")

@@ -1,0 +1,120 @@
+"""The closed loop's report: one self-contained HTML file (figures and MIDI embedded), each
+step of the chain with what it decided and what it measured."""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+
+def _img(path, alt: str) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode()
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _table(head: list[str], rows: list[list]) -> str:
+    th = "".join(f"<th>{html.escape(str(h))}</th>" for h in head)
+    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{th}</tr>{body}</table>"
+
+
+def _f(x, nd=2) -> str:
+    return "" if x is None else f"{x:.{nd}f}"
+
+
+def _notes(intended: list, played: list) -> str:
+    """The melody note for note, each played note green where it matches, red where not."""
+    cells = []
+    for i in range(max(len(intended), len(played))):
+        want = intended[i] if i < len(intended) else "–"
+        got = played[i] if i < len(played) else "–"
+        cls = "ok" if want == got else "bad"
+        cells.append(f'<span class="{cls}" title="note {i + 1}: intended {html.escape(str(want))}'
+                     f', played {html.escape(str(got))}">{html.escape(str(got))}</span>')
+    return " ".join(cells)
+
+
+def write_report(path: Path, report: dict) -> None:
+    """Write ``report`` (``doc``: the demo's JSON; ``figures``: name -> PNG path) to ``path``."""
+    doc, fig = report["doc"], report["figures"]
+    parts = [f"<h1>snapbench demo: {len(doc['intended'])} notes, {doc['placement']} "
+             f"placement</h1>"]
+    verdict = ("played every note exactly" if doc.get("correct") else
+               "did not play the melody" + (f": step {doc['stopped']['step']} "
+                                            f"({doc['stopped']['what']}): "
+                                            f"{html.escape(doc['stopped']['reason'])}"
+                                            if doc.get("stopped") else ""))
+    parts.append(f'<p class="{"ok" if doc.get("correct") else "bad"}"><b>{verdict}</b>'
+                 f" ({doc.get('seconds', '?')} s)</p>")
+    tol = doc["tolerances"]
+    parts.append(
+        f"<p>{html.escape(doc['material'])}, G {doc['g_kpa']:g} kPa, r<sub>o</sub> "
+        f"{doc['ro_mm']:g} mm. Tolerances: G scatter {100 * tol['g_sigma']:.1f} % (standard "
+        f"deviation), machining ±{1000 * tol['machining_mm']:.0f} µm, mould alignment ≤ "
+        f"{1000 * tol['alignment_mm']:.0f} µm; this build "
+        + ("exactly as designed" if doc["nominal"] else f"drawn with seed {doc['seed']}")
+        + ".</p>")
+    parts.append("<h2>1. Threshold orderings (#2)</h2>")
+    parts.append(f"<p>s<sub>max</sub> {' &lt; '.join(map(str, doc.get('s_max', [])))}<br>"
+                 f"s<sub>min</sub> {' &lt; '.join(map(str, doc.get('s_min', [])))}</p>")
+    parts.append("<h2>2. Placement and geometry (#5, S8)</h2>")
+    for name, acts in doc.get("designs", {}).items():
+        extra = (f" (the rules' sensitivity limits relaxed ×{doc['rules_relaxed']:g} to admit "
+                 "a placement)" if name == "rules" and doc.get("rules_relaxed", 1) != 1 else "")
+        parts.append(f"<h3>{name}{' (built)' if name == doc['placement'] else ''}{extra}</h3>")
+        parts.append(_table(["note", "p_max kPa", "p_min kPa", "θ_s deg", "t_s/r_o"],
+                            [[a["name"], _f(a["p_max_kpa"]), _f(a["p_min_kpa"]),
+                              _f(a["theta_deg"]), _f(a["ts_over_ro"], 4)] for a in acts]))
+    if "chart" in fig:
+        parts.append("<p>The selection chart with the built design (red) and the other "
+                     "placement (grey), as Fig. S25:</p>" + _img(fig["chart"], "chart"))
+    if "preisach" in fig:
+        parts.append("<p>The designed thresholds in the Preisach plane (Fig. 4D):</p>"
+                     + _img(fig["preisach"], "Preisach plane"))
+    if doc.get("actuators"):
+        parts.append("<h2>3–4. Manufactured and characterised (#4)</h2>")
+        parts.append(_table(
+            ["note", "G kPa (built)", "p_max design", "p_max true", "p_max measured",
+             "p_min design", "p_min true", "p_min measured", "PV run"],
+            [[a["name"], _f(a["g_kpa_true"], 0), _f(a["p_max_kpa_design"]),
+              _f(a["p_max_kpa_true"]), _f(a["p_max_kpa_measured"]),
+              _f(a["p_min_kpa_design"]), _f(a["p_min_kpa_true"]),
+              _f(a["p_min_kpa_measured"]), html.escape(Path(a["pv_run"]).name)]
+             for a in doc["actuators"]]))
+    if "pv" in fig:
+        parts.append(_img(fig["pv"], "measured PV curves"))
+    parts.append("<h2>5. Performance (#7)</h2>")
+    if doc.get("played") or doc.get("correct"):
+        parts.append(f"<p>measured orderings: s<sub>max</sub> "
+                     f"{' &lt; '.join(doc.get('measured_s_max', []))}; s<sub>min</sub> "
+                     f"{' &lt; '.join(doc.get('measured_s_min', []))}; {doc.get('steps')} "
+                     f"steps</p>")
+        parts.append(f'<p class="notes">{_notes(doc["intended"], doc["played"])}</p>')
+    if "piano" in fig:
+        parts.append(_img(fig["piano"], "performance timeline"))
+    if doc.get("midi") and Path(doc["midi"]).exists():
+        data = base64.b64encode(Path(doc["midi"]).read_bytes()).decode()
+        parts.append(f'<p><a download="{html.escape(Path(doc["midi"]).name)}" '
+                     f'href="data:audio/midi;base64,{data}">the performance as MIDI</a> '
+                     f"(what the keys played)</p>")
+    if doc.get("yield_detail"):
+        parts.append("<h2>6. Yield under the tolerances</h2>")
+        rows = []
+        for name, y in doc["yield_detail"].items():
+            p, lo, hi = y["yield"]
+            rows.append([name, f"{y['played']} of {y['builds']}",
+                         f"{100 * p:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]",
+                         html.escape(", ".join(f"{k} {v}" for k, v in y["reasons"].items())),
+                         html.escape(", ".join(f"{k} ({v})" for k, v in
+                                               list(y["failing_pairs"].items())[:4]))])
+        parts.append(_table(["placement", "played", "yield (95 %)", "why builds failed",
+                             "pairs closer than the gap in failed builds"], rows))
+        parts.append(_img(fig["yield"], "yield"))
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
+             "img{max-width:100%}table{border-collapse:collapse;margin:.5em 0}"
+             "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}"
+             ".ok{color:#070}.bad{color:#b00}.notes span{font-family:monospace}")
+    Path(path).write_text("<!DOCTYPE html><html><head><meta charset='utf-8'>"
+                          f"<title>snapbench demo</title><style>{style}</style></head><body>"
+                          + "\n".join(parts) + "</body></html>", encoding="utf-8")
