@@ -69,14 +69,6 @@ class Tolerances:
     alignment_mm: float = 0.010
     meas_sigma_kpa: float = MEAS_SIGMA_KPA
 
-    def check(self) -> None:
-        for k, v in asdict(self).items():
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise DemonstratorError(f"tolerance {k} = {v!r}: a finite number >= 0")
-        if self.g_sigma >= 0.3:
-            raise DemonstratorError(f"a G scatter of {self.g_sigma:.0%} leaves G's sign to "
-                                    "chance: give one below 30 %")
-
     @classmethod
     def none(cls) -> "Tolerances":
         return cls(0.0, 0.0, 0.0, 0.0)
@@ -238,7 +230,8 @@ def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float, float]:
     den = 1 + z * z / n
     mid = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return p, max(0.0, mid - half), min(1.0, mid + half)
+    # at k = 0 and k = n one end is exactly 0 or 1; rounding would leave it a hair off
+    return p, 0.0 if k == 0 else mid - half, 1.0 if k == n else mid + half
 
 
 @dataclass

@@ -133,8 +133,8 @@ def place(s_max: list, s_min: list, cand: dict, *, gap_kpa: float = 1.8,
 
     if not dfs(0, -np.inf):
         raise DemonstratorError(
-            f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa and "
-            f"{margin:.0%} apart inside the allowed region ({P.size} candidate geometries, "
+            f"no placement of {n} actuators keeps p_max and p_min {gap_kpa} kPa"
+            + (f" and {margin:.0%}" if margin else "") + f" apart inside the allowed region ({P.size} candidate geometries, "
             f"p_min {Q.min():.1f} to {Q.max():.1f} kPa, p_max {P.min():.1f} to {P.max():.1f} "
             f"kPa)")
     assert _ordered(Q[chosen], [rank[x] for x in s_max], gap_kpa, margin)

@@ -59,9 +59,30 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     return curve, float(np.floor(volume))
 
 
-def _stop(doc: dict, as_json: bool, step: int, what: str, why: str) -> None:
+def _keys_for(cfg, names: list[str]):
+    """The simulated rig with a key contact for every note of the melody: the keyboard's
+    (D4 G4 A4 B4 C5 D5 on pins 4-8 and 10) where it has them, free digital pins otherwise."""
+    from dataclasses import replace
+
+    pins = {n: p for n, p in cfg.keys.pins.items() if n in names}
+    used = {cfg.pump.step_pin, cfg.pump.dir_pin, cfg.valve.pin, *pins.values()}
+    free = [p for p in range(2, 20) if p not in used]  # an Uno's D2-D13 and A0-A5 (D14-D19)
+    rest = [n for n in names if n not in pins]
+    if len(rest) > len(free):
+        raise BadInput(f"the melody has {len(names)} notes: the simulated keyboard wires at "
+                       f"most {len(pins) + len(free)} key contacts")
+    pins.update(zip(rest, free))
+    return replace(cfg, keys=replace(cfg.keys, pins=pins))
+
+
+def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
+    """Stop the chain at ``step``: the report says where and why; exit status 1."""
+    from ..report import write_report
+
+    doc = report["doc"]
     doc.update(correct=False, stopped={"step": step, "what": what, "reason": why})
     click.echo(f"step {step}/{STEPS} ({what}): {why}", err=True)
+    write_report(doc["report"], report)
     if as_json:
         click.echo(json.dumps(doc))
     sys.exit(EXIT_NO_SOLUTION)
@@ -145,10 +166,12 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
                         length_mm(mach_text, "--machining", positive=False),
                         length_mm(align_text, "--alignment", positive=False),
                         cl.MEAS_SIGMA_KPA)
-    try:
-        tol.check()
-    except DemonstratorError as e:
-        raise BadInput(str(e)) from None
+    for opt, text, v, top in (("--g-scatter", g_text, tol.g_sigma, 0.3),
+                              ("--machining", mach_text, tol.machining_mm, 1.0),
+                              ("--alignment", align_text, tol.alignment_mm, 1.0)):
+        if not 0 <= v < top:  # 30 % of G leaves G's sign to chance; 1 mm is not a mould
+            raise BadInput(f"{opt} {text!r}: from 0 to below {top:g}"
+                           + (" (a share of G)" if opt == "--g-scatter" else " mm"))
     play_gap = pressure_kpa(play_text, "--play-gap", positive=True)
     supply = pressure_kpa(supply_text, "--supply", positive=True)
     ro = length_mm(ro_text, "--ro")
@@ -178,7 +201,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     if not res.feasible:
         why = sequence.explain_unplayable(list(notes)) or "no solution"
         doc["witness"] = why
-        _stop(doc, as_json, 1, "orderings", "no threshold ordering plays this melody: "
+        _stop(report, as_json, 1, "orderings", "no threshold ordering plays this melody: "
               + " ".join(why.splitlines()[:2]))
     sol = res.solutions[0]
     doc.update(s_max=list(sol.s_max), s_min=list(sol.s_min))
@@ -202,7 +225,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     except DemonstratorError as e:
         why["robust"] = str(e)
     if placement not in designs:
-        _stop(doc, as_json, 2, "placement", f"the thresholds cannot be placed: "
+        _stop(report, as_json, 2, "placement", f"the thresholds cannot be placed: "
               f"{why[placement]}; nothing was built and nothing moved")
     acts = designs[placement]
     doc["designs"] = {k: [a.__dict__ for a in v] for k, v in designs.items()}
@@ -217,7 +240,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     from ..instruments.config import load
     from ..mocks.physics import ActuatorModel
 
-    cfg = load("sim")
+    cfg = _keys_for(load("sim"), [a.name for a in acts])
     models, truth = {}, {}
     for i, a in enumerate(acts):
         pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
@@ -237,7 +260,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, True, meta=truth)
     lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
     if lost:
-        _stop(doc, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
+        _stop(report, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
               "p_max or p_min (their run files say more)")
     doc["actuators"] = [{"name": a.name, "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
                          "p_max_kpa_design": a.p_max_kpa, "p_min_kpa_design": a.p_min_kpa,

@@ -1,0 +1,311 @@
+"""The closed loop (#10): `snapbench demo` from a melody to a verified performance on the
+simulated rig; the yield Monte Carlo and its verdicts; the robust placement against the
+paper's rules on the same draws."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+from snapbench.design import closedloop as cl
+from snapbench.design.chart import Chart
+from snapbench.design.sequence import solver
+from snapbench.design.sequence.melodies import BUILTIN, write_midi
+
+CLI = [sys.executable, "-m", "snapbench.cli"]
+ODE = BUILTIN["ode-to-joy"]
+
+
+def run(*args, cwd=None, timeout=600):
+    return subprocess.run(CLI + list(args), capture_output=True, text=True, timeout=timeout,
+                          stdin=subprocess.DEVNULL, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def chart():
+    return Chart.load()
+
+
+@pytest.fixture(scope="module")
+def ode():
+    return solver.solve(ODE, max_solutions=1).solutions[0]
+
+
+@pytest.fixture(scope="module")
+def placements(chart, ode):
+    tol = cl.Tolerances()
+    rules, _ = cl.rules_placement(chart, ode.s_max, ode.s_min, 701.0, inset=tol.reach(10.0))
+    robust = cl.robust_placement(chart, ode.s_max, ode.s_min, 701.0, 10.0, tol)
+    return {"rules": rules, "robust": robust}
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """`snapbench demo` with the defaults (Ode to Joy, robust placement, a build with the
+    default scatter, seed 0, 1000 builds of yield)."""
+    d = tmp_path_factory.mktemp("demo")
+    p = run("demo", "--out", "DEMO", "--json", cwd=d)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    return d, json.loads(p.stdout), p.stderr
+
+
+def test_ode_to_joy_plays_all_62_notes_with_the_defaults(demo):
+    d, doc, err = demo
+    assert doc["correct"] is True
+    assert doc["played"] == doc["intended"] == ODE and len(ODE) == 62
+    assert [a["name"] for a in doc["actuators"]] == ["G4", "A4", "D4", "B4", "C5", "D5"]
+    for a in doc["actuators"]:
+        for k in ("theta_deg", "ts_over_ro", "p_max_kpa_measured", "p_min_kpa_measured"):
+            assert isinstance(a[k], float) and np.isfinite(a[k])
+    for k in ("robust", "rules"):
+        p, lo, hi = doc["yield"][k]
+        assert 0 <= lo <= p <= hi <= 1
+    assert doc["yield"]["robust"][0] >= doc["yield"]["rules"][0]
+    # each step said what it did, in order
+    assert [int(m) for m in re.findall(r"^step (\d)/6", err, re.M)] == [1, 2, 3, 4, 6, 5]
+
+
+def test_the_report_shows_each_step_and_carries_its_figures_and_midi(demo):
+    import base64
+    import io
+
+    import mido
+
+    d, doc, _ = demo
+    page = (d / "DEMO" / "report.html").read_text()
+    assert doc["report"].endswith("report.html")
+    for heading in ("1. Threshold orderings", "2. Placement and geometry", "3–4. Manufactured",
+                    "5. Performance", "6. Yield"):
+        assert heading in page
+    images = re.findall(r'<img alt="([^"]+)" src="data:image/png;base64,', page)
+    assert images == ["chart", "Preisach plane", "measured PV curves", "performance timeline",
+                      "yield"]
+    assert 'class="bad"' not in page.split("5. Performance")[1].split("</p>")[1]
+    assert page.count('<span class="ok"') == 62
+    midi = re.search(r'href="data:audio/midi;base64,([^"]+)"', page).group(1)
+    mid = mido.MidiFile(file=io.BytesIO(base64.b64decode(midi)))
+    ons = [m.note for m in mid if m.type == "note_on" and m.velocity > 0]
+    played = ons[-62:]
+    names = {67: "G4", 69: "A4", 71: "B4", 72: "C5", 74: "D5", 62: "D4"}
+    assert [names[n] for n in played] == ODE
+    assert (d / "DEMO" / "piano.mid").read_bytes() == base64.b64decode(midi)
+
+
+def test_the_characterisation_measures_what_was_built(demo):
+    """The PV runs recover each built actuator's thresholds to within MEAS_SIGMA_KPA, the
+    Monte Carlo's measurement error; and the build carries the scatter (not the design)."""
+    _, doc, _ = demo
+    errs = [abs(a[f"{k}_kpa_measured"] - a[f"{k}_kpa_true"])
+            for a in doc["actuators"] for k in ("p_max", "p_min")]
+    assert max(errs) < cl.MEAS_SIGMA_KPA, errs
+    moved = [abs(a["p_max_kpa_true"] - a["p_max_kpa_design"]) for a in doc["actuators"]]
+    assert max(moved) > 0.1
+    assert len({round(a["g_kpa_true"]) for a in doc["actuators"]}) > 3
+
+
+def _seed(chart, acts, ode, want_ok: bool) -> int:
+    """A seed whose build of ``acts`` plays (or does not), whatever the measurement error."""
+    names = [a.name for a in acts]
+    tol = cl.Tolerances()
+    for seed in range(200):
+        d = cl.Draws.sample(1, len(acts), seed)
+        b = cl.build(chart, acts, 701.0, 10.0, tol, d)
+        outs = set()
+        for noise in (0.0, 1.0, -1.0):
+            m = cl.build(chart, acts, 701.0, 10.0, tol,
+                         cl.Draws(d.g, d.ts, d.end_a, d.end_b, d.align,
+                                  np.full_like(d.g, noise), np.full_like(d.g, -noise)))
+            outs.add(cl.verdict(ODE, names, b.p_max[0], b.p_min[0], m.p_max_measured[0],
+                                m.p_min_measured[0], meas_sigma_kpa=tol.meas_sigma_kpa))
+        if outs == {"ok"} if want_ok else "ok" not in outs:
+            return seed
+    raise AssertionError("no such seed")
+
+
+@pytest.mark.parametrize("want_ok", [True, False])
+def test_the_monte_carlos_verdict_is_the_rigs(tmp_path, chart, ode, placements, want_ok):
+    """The yield's fast verdict (chart thresholds, measurement error, hysteron simulation)
+    agrees with the whole chain on the simulated rig: a rules build it says plays, plays;
+    one it says fails, stops before or in the performance."""
+    seed = _seed(chart, placements["rules"], ode, want_ok)
+    p = run("demo", "--placement", "rules", "--seed", str(seed), "--yield", "0", "--out",
+            "D", "--json", cwd=tmp_path)
+    doc = json.loads(p.stdout)
+    assert doc["correct"] is want_ok, (seed, p.stderr[-800:])
+    assert p.returncode == (0 if want_ok else 1)
+    if not want_ok:
+        assert doc.get("stopped", {}).get("step") == 5 or doc["played"] != ODE
+
+
+def test_robust_placement_plays_more_often_than_the_rules_on_the_same_draws(
+        chart, ode, placements):
+    tol = cl.Tolerances()
+    d = cl.Draws.sample(1000, 6, 11)
+    y = {}
+    for name, acts in placements.items():
+        b = cl.build(chart, acts, 701.0, 10.0, tol, d)
+        y[name] = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol)
+    assert y["robust"].yield_[0] >= y["rules"].yield_[0]
+    # and by more than chance: the intervals do not overlap
+    assert y["robust"].yield_[1] > y["rules"].yield_[2], (y["robust"].yield_, y["rules"].yield_)
+    # the rules' failures are named: where the S8 gap left no room
+    assert y["rules"].pairs and sum(y["rules"].reasons.values()) == y["rules"].verdicts.count(
+        "levels") + y["rules"].verdicts.count("order") + y["rules"].verdicts.count("played")
+
+
+def test_the_robust_placement_keeps_the_orderings_the_stroke_and_the_supply(chart, ode,
+                                                                            placements):
+    acts = {a.name: a for a in placements["robust"]}
+    pmax = [acts[x].p_max_kpa for x in ode.s_max]
+    pmin = [acts[x].p_min_kpa for x in ode.s_min]
+    assert np.all(np.diff(pmax) > cl.PLAY_GAP_KPA) and np.all(np.diff(pmin) > cl.PLAY_GAP_KPA)
+    assert max(pmax) < 60 and min(pmin) > 0
+    for a in acts.values():
+        assert chart.value("dy", a.theta_deg, a.ts_over_ro) >= 0.35
+    tol = cl.Tolerances()
+    est = {k: cl.log_yield_estimate(chart, v, ode.s_max, ode.s_min, 701.0, 10.0, tol)
+           for k, v in placements.items()}
+    assert est["robust"] > est["rules"]
+
+
+NAMES = ["A", "B", "C"]
+TUNE = ["A", "B", "C", "B", "A"]
+
+
+def _v(pmax, pmin, meas_max=None, meas_min=None, **kw):
+    pmax, pmin = np.array(pmax, float), np.array(pmin, float)
+    return cl.verdict(TUNE, NAMES, pmax, pmin,
+                      pmax if meas_max is None else np.array(meas_max, float),
+                      pmin if meas_min is None else np.array(meas_min, float),
+                      meas_sigma_kpa=0.0, **kw)
+
+
+def test_a_verdict_names_how_a_build_fails():
+    sol = solver.solve(TUNE, max_solutions=1).solutions[0]
+    order = {x: i for i, x in enumerate(sol.s_max)}
+    rank = {x: i for i, x in enumerate(sol.s_min)}
+    pmax = [10.0 + 5 * order[x] for x in NAMES]
+    pmin = [2.0 + 2 * rank[x] for x in NAMES]
+    assert _v(pmax, pmin) == "ok"
+    # two p_max 0.3 kPa apart: no level fits between them
+    close = list(pmax)
+    lo, hi = sol.s_max[0], sol.s_max[1]
+    close[NAMES.index(hi)] = close[NAMES.index(lo)] + 0.3
+    assert _v(close, pmin) == "levels"
+    # the lowest p_min below the level's margin: it would need a vacuum
+    low = list(pmin)
+    low[NAMES.index(sol.s_min[0])] = 0.1
+    assert _v(pmax, low) == "levels"
+    # measured wrong: X's level (half way to the next p_max, 17.5 kPa) stays below its real
+    # p_max of 18 kPa, still below the next one (20 kPa)
+    x = sol.s_max[1]
+    real = list(pmax)
+    real[NAMES.index(x)] += 3.0
+    assert _v(real, pmin, meas_max=pmax) == "played"
+    assert _v([np.nan, 1, 2], pmin) == "chart"
+
+
+def test_an_ordering_that_cannot_play_is_an_order_failure():
+    # A and C swapped in p_max from an ordering that plays: if the result plays no signal
+    sol = solver.solve(TUNE, max_solutions=10).solutions
+    playable = {(tuple(s.s_max), tuple(s.s_min)) for s in sol}
+    for perm in ([0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]):
+        pmax = [10.0 + 5 * perm[i] for i in range(3)]
+        pmin = [2.0 + 2 * i for i in range(3)]
+        s_max = tuple(sorted(NAMES, key=lambda n: pmax[NAMES.index(n)]))
+        want = "ok" if (s_max, tuple(NAMES)) in playable else "order"
+        assert _v(pmax, pmin) == want
+
+
+def test_an_executor_gives_the_same_verdicts_as_this_process(chart, ode, placements):
+    tol = cl.Tolerances()
+    acts = placements["rules"]
+    b = cl.build(chart, acts, 701.0, 10.0, tol, cl.Draws.sample(120, 6, 5))
+    here = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol)
+    with ThreadPoolExecutor(2) as ex:  # anything with submit, as a dask client
+        there = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol, executor=ex, chunk=7)
+    assert there.verdicts == here.verdicts and there.yield_ == here.yield_
+    from snapbench.design.shell.study import shell_pool
+
+    with shell_pool(2) as pool:  # the study's spawned pool: the chunks pickle and import
+        spawned = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol, executor=pool)
+    assert spawned.verdicts == here.verdicts
+
+
+def test_wilson_interval():
+    # reference values: k = 0 (upper = z^2 / (n + z^2)) and a textbook case, 81 of 263
+    p, lo, hi = cl.wilson(0, 1000)
+    assert (p, lo) == (0.0, 0.0) and hi == pytest.approx(3.8415 / 1003.8415, rel=1e-4)
+    p, lo, hi = cl.wilson(81, 263)
+    assert lo == pytest.approx(0.2553, abs=1e-4) and hi == pytest.approx(0.3662, abs=1e-4)
+
+
+def test_a_build_draws_its_own_scatter(chart, placements):
+    acts = placements["robust"]
+    a = cl.build(chart, acts, 701.0, 10.0, cl.Tolerances(), cl.Draws.sample(2000, 6, 3))
+    rel = a.g_kpa / 701.0 - 1
+    assert abs(rel.std() - 0.05) < 0.003 and abs(rel.mean()) < 0.003
+    none = cl.build(chart, acts, 701.0, 10.0, cl.Tolerances.none(), cl.Draws.sample(1, 6, 3))
+    assert np.allclose(none.p_max[0], [x.p_max_kpa for x in acts], rtol=0, atol=0.05)
+    th = a.theta_deg - np.array([x.theta_deg for x in acts])
+    reach = cl.Tolerances().reach(10.0)
+    assert 0.5 * reach[0] < np.abs(th).max() <= reach[0]
+
+
+def test_midi_melodies(tmp_path):
+    """A feasible MIDI melody plays; an infeasible one stops after step 1 with the witness;
+    one whose thresholds do not fit the supply stops after step 2; neither writes a run."""
+    write_midi(tmp_path / "ok.mid", "G4 A4 G4 B4 G4 A4 G4".split())
+    write_midi(tmp_path / "bad.mid", "C4 D4 E4 D4 C4 E4 C4".split())
+    write_midi(tmp_path / "wide.mid", "C4 D4 E4 F4 G4 A4 B4 C5 D5 E5 F5 G5 F5 E5 D5 C5 B4 A4 "
+                                      "G4 F4 E4 D4 C4".split())
+    p = run("demo", "--midi", "ok.mid", "--out", "OK", "--json", "--yield", "50",
+            "--pv-cycles", "1", cwd=tmp_path)
+    doc = json.loads(p.stdout)
+    assert p.returncode == 0 and doc["correct"] and doc["played"] == "G4 A4 G4 B4 G4 A4 G4".split()
+    p = run("demo", "--midi", "bad.mid", "--out", "BAD", "--json", cwd=tmp_path)
+    doc = json.loads(p.stdout)
+    assert p.returncode == 1 and doc["stopped"]["step"] == 1
+    assert "Shortest unplayable passage: notes 1-7 of 7" in doc["witness"]
+    assert "step 1/6 (orderings): no threshold ordering" in p.stderr
+    p = run("demo", "--midi", "wide.mid", "--out", "WIDE", "--json", cwd=tmp_path)
+    doc = json.loads(p.stdout)
+    assert p.returncode == 1 and doc["stopped"]["step"] == 2, p.stderr
+    assert "nothing was built and nothing moved" in p.stderr
+    for folder in ("BAD", "WIDE"):
+        assert sorted(x.name for x in (tmp_path / folder).iterdir()) == ["report.html"]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--g-scatter", "40%"], "--g-scatter"),
+    (["--g-scatter", "lots"], "--g-scatter"),
+    (["--machining", "-5um"], "--machining"),
+    (["--alignment", "2mm"], "--alignment"),
+    (["--scheduler", "localhost"], "--scheduler"),
+    (["--midi", "notmidi.mid"], "notmidi.mid"),
+    (["--melody", "ode-to-joy", "--notes", "A B"], "give the melody once"),
+    (["--out", "afile"], "is a file"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
+    (tmp_path / "notmidi.mid").write_text("not a MIDI file")
+    (tmp_path / "afile").write_text("")
+    argv = list(args) if "--out" in args else [*args, "--out", "D"]
+    p = run("demo", *argv, cwd=tmp_path, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and needle in p.stderr
+    assert not (tmp_path / "D" / "report.html").exists()
+
+
+def test_an_earlier_demo_is_not_overwritten(tmp_path):
+    (tmp_path / "D").mkdir()
+    (tmp_path / "D" / "report.html").write_text("earlier")
+    p = run("demo", "--out", "D", cwd=tmp_path, timeout=120)
+    assert p.returncode == 2 and "--overwrite" in p.stderr
+    assert (tmp_path / "D" / "report.html").read_text() == "earlier"
