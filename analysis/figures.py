@@ -40,6 +40,29 @@ def _segment_curves(ax, m: dict, segments: list[dict], label, cmap, span: float 
         _curves(ax, m, mask, label(k, seg), cmap(span * k / max(1, len(segments) - 1)))
 
 
+def threshold_points(analysis: dict) -> list[tuple[str, float, float]]:
+    """Where the cycle-average curves reach p_max and p_min: (key, volume µL, pressure kPa)
+    each. p_max is the loading curve's maximum before the inflation snap (▶), p_min the
+    unloading curve's minimum above the deflation snap (◀); ΔV at either is the snap's
+    volume jump, not where it starts."""
+    iso = analysis.get("isochoric") or {}
+    out = []
+    for key, name, edge, pick in (("p_max_kpa", "loading", "v_inflation_ul", np.argmax),
+                                  ("p_min_kpa", "unloading", "v_deflation_ul", np.argmin)):
+        cur = (analysis.get("curve") or {}).get(name)
+        if analysis.get(key) is None or not cur:
+            continue
+        v, p = np.asarray(cur["volume_ul"], float), np.asarray(cur["p_kpa"], float)
+        e = iso.get(edge)
+        m = np.isfinite(v) & np.isfinite(p)
+        if e is not None:
+            m &= (v < e) if key == "p_max_kpa" else (v > e)
+        if m.any():
+            i = np.flatnonzero(m)[pick(p[m])]
+            out.append((key, float(v[i]), float(analysis[key])))
+    return out
+
+
 def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str = "") -> None:
     """PV curve (Fig. 2A style): every step, the cycle average, the thresholds marked."""
     plt = _plt()
@@ -51,10 +74,9 @@ def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str
         cur = analysis.get("curve", {}).get(name)
         if cur:
             ax.plot(cur["volume_ul"], cur["p_kpa"], color=c, lw=1.4)
-    for key, vkey, mk in (("p_max_kpa", "dv_pmax_ul", "^"), ("p_min_kpa", "dv_pmin_ul", "v")):
-        if analysis.get(key) is not None and analysis.get(vkey) is not None:
-            ax.plot(analysis[vkey], analysis[key], mk, color="k", ms=7,
-                    label=f"{key.split('_kpa')[0]} {analysis[key]:.2f} kPa")
+    for key, v_at, p_at in threshold_points(analysis):
+        ax.plot(v_at, p_at, "^" if key == "p_max_kpa" else "v", color="k", ms=7,
+                label=f"{key.split('_kpa')[0]} {p_at:.2f} kPa")
     ax.set_xlabel("volume ΔV (µL)")
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title)
@@ -231,9 +253,8 @@ def pv_family_figure(curves: list[tuple], path: str, title: str = "") -> None:
     for i, (name, v, p, analysis) in enumerate(curves):
         c = f"C{i % 10}"
         ax.plot(np.asarray(v), np.asarray(p), lw=0.6, color=c, alpha=0.8, label=name)
-        for key, vkey, mk in (("p_max_kpa", "dv_pmax_ul", "^"), ("p_min_kpa", "dv_pmin_ul", "v")):
-            if analysis.get(key) is not None and analysis.get(vkey) is not None:
-                ax.plot(analysis[vkey], analysis[key], mk, color=c, mec="k", ms=7)
+        for key, v_at, p_at in threshold_points(analysis):
+            ax.plot(v_at, p_at, "^" if key == "p_max_kpa" else "v", color=c, mec="k", ms=7)
     ax.set_xlabel("volume ΔV (µL)")
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title or "measured PV curves (▲ p_max, ▼ p_min)")

@@ -45,7 +45,7 @@ PLAY_GAP_KPA = 0.5
 MEAS_SIGMA_KPA = 0.05
 # builds below which the Monte Carlo stays in this process: a pool's start costs more than its
 # workers save (benchmarks/bench_yield.py)
-IN_PROCESS_BELOW = 20_000
+IN_PROCESS_BELOW = 2_000
 
 
 @dataclass(frozen=True)
@@ -309,25 +309,27 @@ RELAX = (1.0, 1.25, 1.5, 2.0, 3.0)  # the sensitivity limits' factors rules_plac
 
 def rules_placement(chart, s_max, s_min, g_kpa: float, *, gap_kpa: float = 1.8,
                     supply_kpa: float = 60.0, inset=(0.0, 0.0),
-                    floor_kpa: float = PLAY_GAP_KPA / 2) -> tuple[list[Actuator], float]:
+                    play_gap_kpa: float = PLAY_GAP_KPA) -> tuple[list[Actuator], float, float]:
     """The paper's rules (S8): the 1.8 kPa gap (with the 10 % margin of S4.4), the stroke, and
-    the sensitivity limits dp_max/dtheta_s <= 0.002 G per degree and dp_max/dt_s <= 1.0 G/r_o;
-    and, since the valve cannot make a vacuum, the lowest p_min at least ``floor_kpa`` above
-    0 kPa (the margin of the level that resets it). Without that floor the rules place Ode to
-    Joy's D4 at p_min 0.004 kPa, which no supply resets. ``inset``: as for
-    :func:`..demonstrator.allowed` (the closed loop passes :meth:`Tolerances.reach`).
+    the sensitivity limits dp_max/dtheta_s <= 0.002 G per degree and dp_max/dt_s <= 1.0 G/r_o.
 
-    On a chart where no placement keeps the limits, both are relaxed together by the first
-    factor of :data:`RELAX` that admits one; (actuators, that factor). Our chart needs 1.25 for
-    Ode to Joy: its resettable p_min are lower than the paper's (docs/shell-model.md)."""
+    The rules say nothing of the supply's floor, but the valve cannot make a vacuum: without
+    one they place Ode to Joy's D4 at p_min 0.004 kPa, which nothing resets. So the lowest
+    p_min keeps the largest of these floors that admits a placement: the gap (0 kPa as one
+    more threshold), half of it, the performance's ``play_gap_kpa``, half of that. Where no
+    floor admits one, both sensitivity limits are relaxed together by the first factor of
+    :data:`RELAX` that does. Returns (actuators, the factor, the floor in kPa). ``inset``: as
+    for :func:`..demonstrator.allowed` (the closed loop passes :meth:`Tolerances.reach`)."""
     last = None
     for k in RELAX:
-        try:
-            return design_actuators(chart, s_max, s_min, g_kpa, supply_kpa=supply_kpa,
-                                    gap_kpa=gap_kpa, p_min_floor_kpa=floor_kpa,
-                                    dtheta_max=0.002 * k, dts_max=1.0 * k, inset=inset), k
-        except DemonstratorError as e:
-            last = e
+        for floor in (gap_kpa, gap_kpa / 2, play_gap_kpa, play_gap_kpa / 2):
+            try:
+                return design_actuators(chart, s_max, s_min, g_kpa, supply_kpa=supply_kpa,
+                                        gap_kpa=gap_kpa, p_min_floor_kpa=floor,
+                                        dtheta_max=0.002 * k, dts_max=1.0 * k,
+                                        inset=inset), k, floor
+            except DemonstratorError as e:
+                last = e
     raise DemonstratorError(f"{last} (with the sensitivity limits relaxed up to "
                             f"{RELAX[-1]:g}x)")
 
@@ -379,11 +381,11 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
     if start is None:
         try:
             start = rules_placement(chart, s_max, s_min, g_kpa, supply_kpa=supply_kpa,
-                                    inset=inset, floor_kpa=floor_m)[0]
+                                    inset=inset, play_gap_kpa=gap_kpa)[0]
         except DemonstratorError:  # beyond the rules: the 1.8 kPa gap alone, then ascend
             start = design_actuators(chart, s_max, s_min, g_kpa, supply_kpa=supply_kpa,
                                      dtheta_max=np.inf, dts_max=np.inf, margin=0.0,
-                                     p_min_floor_kpa=floor_m, inset=inset)
+                                     p_min_floor_kpa=gap_kpa / 2, inset=inset)
     th, ts = np.asarray(cand["theta"]), np.asarray(cand["ts"])
     pos = [int(np.argmin((th - a.theta_deg) ** 2 + (100 * (ts - a.ts_over_ro)) ** 2))
            for a in start]

@@ -60,8 +60,11 @@ def write_report(path: Path, report: dict) -> None:
                  f"s<sub>min</sub> {' &lt; '.join(map(str, doc.get('s_min', [])))}</p>")
     parts.append("<h2>2. Placement and geometry (#5, S8)</h2>")
     for name, acts in doc.get("designs", {}).items():
-        extra = (f" (the rules' sensitivity limits relaxed ×{doc['rules_relaxed']:g} to admit "
-                 "a placement)" if name == "rules" and doc.get("rules_relaxed", 1) != 1 else "")
+        extra = ""
+        if name == "rules":
+            extra = (f" (lowest p_min at least {doc['rules_floor_kpa']:g} kPa"
+                     + (f"; the sensitivity limits relaxed ×{doc['rules_relaxed']:g} to admit a "
+                        "placement" if doc.get("rules_relaxed", 1) != 1 else "") + ")")
         parts.append(f"<h3>{name}{' (built)' if name == doc['placement'] else ''}{extra}</h3>")
         parts.append(_table(["note", "p_max kPa", "p_min kPa", "θ_s deg", "t_s/r_o"],
                             [[a["name"], _f(a["p_max_kpa"]), _f(a["p_min_kpa"]),

@@ -40,7 +40,7 @@ def ode():
 @pytest.fixture(scope="module")
 def placements(chart, ode):
     tol = cl.Tolerances()
-    rules, _ = cl.rules_placement(chart, ode.s_max, ode.s_min, 701.0, inset=tol.reach(10.0))
+    rules, _, _ = cl.rules_placement(chart, ode.s_max, ode.s_min, 701.0, inset=tol.reach(10.0))
     robust = cl.robust_placement(chart, ode.s_max, ode.s_min, 701.0, 10.0, tol)
     return {"rules": rules, "robust": robust}
 
@@ -69,7 +69,7 @@ def test_ode_to_joy_plays_all_62_notes_with_the_defaults(demo):
         assert 0 <= lo <= p <= hi <= 1
     assert doc["yield"]["robust"][0] >= doc["yield"]["rules"][0]
     # each step said what it did, in order
-    assert [int(m) for m in re.findall(r"^step (\d)/6", err, re.M)] == [1, 2, 3, 4, 6, 5]
+    assert [int(m) for m in re.findall(r"^step (\d)/6", err, re.M)] == [1, 2, 3, 4, 5, 6]
 
 
 def test_the_report_shows_each_step_and_carries_its_figures_and_midi(demo):
@@ -135,8 +135,8 @@ def test_the_monte_carlos_verdict_is_the_rigs(tmp_path, chart, ode, placements, 
     agrees with the whole chain on the simulated rig: a rules build it says plays, plays;
     one it says fails, stops before or in the performance."""
     seed = _seed(chart, placements["rules"], ode, want_ok)
-    p = run("demo", "--placement", "rules", "--seed", str(seed), "--yield", "0", "--out",
-            "D", "--json", cwd=tmp_path)
+    p = run("demo", "--placement", "rules", "--seed", str(seed), "--yield", "0", "--pv-cycles",
+            "2", "--out", "D", "--json", cwd=tmp_path)
     doc = json.loads(p.stdout)
     assert doc["correct"] is want_ok, (seed, p.stderr[-800:])
     assert p.returncode == (0 if want_ok else 1)

@@ -24,6 +24,7 @@ SMALL = {
     "run sweep": ["--cycles", "1", "--volume", "600"],
     "run load": ["--cycles", "1", "--volume", "600"],
     "run piano": ["--pv-cycles", "1"],
+    "demo --notes": ["--pv-cycles", "1"],
     "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
                           "--pv-cycles", "1", "--volume", "600"],
 }
@@ -60,6 +61,7 @@ def blocks():
 def normalise(text: str) -> list[str]:
     text = re.sub(r"in [0-9.]+ ms", "in <t> ms", text)
     text = re.sub(r"\S*pv-\d{8}-\d{6}\.h5", "<run>", text)
+    text = re.sub(r"\S*demo-\d{8}-\d{6}", "<demo>", text)
     text = re.sub(r"/dev/pts/\d+", "<pty>", text)
     return [line.rstrip() for line in text.strip("\n").split("\n")]
 

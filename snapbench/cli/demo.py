@@ -212,10 +212,10 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     inset = tol.reach(ro)
     designs, why = {}, {}
     try:
-        designs["rules"], relax = cl.rules_placement(chart, sol.s_max, sol.s_min, g_kpa,
-                                                     supply_kpa=supply, inset=inset,
-                                                     floor_kpa=play_gap / 2)
-        doc["rules_relaxed"] = relax
+        designs["rules"], relax, floor = cl.rules_placement(
+            chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=supply, inset=inset,
+            play_gap_kpa=play_gap)
+        doc.update(rules_relaxed=relax, rules_floor_kpa=floor)
     except DemonstratorError as e:
         why["rules"] = str(e)
     try:
@@ -275,13 +275,12 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
         + " kPa")
     _figures(report, chart, designs, acts, placement, g_kpa, sol, th, out)
 
-    # 6 first: the yield is independent of the performance, and the report wants it either way
+    # 5. the performance (a refusal is reported, and the yield still computed)
+    outcome = _perform(report, notes, th, line, cfg, perf, play_gap, step_s, say)
+    # 6. the yield
     if builds:
         _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds,
                seed, workers, scheduler, out, say)
-
-    # 5. the performance
-    outcome = _perform(report, notes, th, line, cfg, perf, play_gap, step_s, say)
     doc["seconds"] = round(time.monotonic() - t0, 1)
     from ..report import write_report
 
