@@ -239,6 +239,22 @@ def test_an_executor_gives_the_same_verdicts_as_this_process(chart, ode, placeme
     assert spawned.verdicts == here.verdicts
 
 
+def test_a_dask_scheduler_gives_the_same_verdicts(chart, ode, placements):
+    """`--scheduler ADDRESS`: the verdicts computed on a dask.distributed cluster (here a
+    LocalCluster in this process, reached by its address as a remote one would be)."""
+    distributed = pytest.importorskip("distributed")
+    tol = cl.Tolerances()
+    acts = placements["rules"]
+    b = cl.build(chart, acts, 701.0, 10.0, tol, cl.Draws.sample(100, 6, 8))
+    here = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol)
+    with distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as c:
+        with cl.executor(100, 2, c.scheduler_address) as ex:
+            assert isinstance(ex, distributed.Client)
+            there = cl.yield_of(ODE, acts, b, ode.s_max, ode.s_min, tol=tol, executor=ex,
+                                chunk=9)
+    assert there.verdicts == here.verdicts
+
+
 def test_wilson_interval():
     # reference values: k = 0 (upper = z^2 / (n + z^2)) and a textbook case, 81 of 263
     p, lo, hi = cl.wilson(0, 1000)

@@ -155,7 +155,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     Exit status: 0 the melody played exactly, 1 stopped or a note wrong, 2 bad input.
     """
     from ..design import closedloop as cl
-    from ..design.demonstrator import MATERIALS, TABLE_S5, DemonstratorError
+    from ..design.demonstrator import MATERIALS, DemonstratorError
     from ..design.sequence import solver as sequence
     from .design_shell import load_chart
     from .run_piano import _melody
