@@ -319,9 +319,10 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
     assert not (tmp_path / "D" / "report.html").exists()
 
 
-def test_an_earlier_demo_is_not_overwritten(tmp_path):
+@pytest.mark.parametrize("name", ["report.html", "piano.G4.pv.h5"])
+def test_an_earlier_demo_is_not_overwritten(tmp_path, name):
     (tmp_path / "D").mkdir()
-    (tmp_path / "D" / "report.html").write_text("earlier")
+    (tmp_path / "D" / name).write_text("earlier")
     p = run("demo", "--out", "D", cwd=tmp_path, timeout=120)
     assert p.returncode == 2 and "--overwrite" in p.stderr
-    assert (tmp_path / "D" / "report.html").read_text() == "earlier"
+    assert (tmp_path / "D" / name).read_text() == "earlier"

@@ -24,6 +24,7 @@ SMALL = {
     "run sweep": ["--cycles", "1", "--volume", "600"],
     "run load": ["--cycles", "1", "--volume", "600"],
     "run piano": ["--pv-cycles", "1"],
+    "demo --nominal": ["--pv-cycles", "1"],
     "demo --notes": ["--pv-cycles", "1"],
     "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
                           "--pv-cycles", "1", "--volume", "600"],

@@ -180,8 +180,11 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {folder}: is a file; give a folder")
-    if (out / "report.html").exists() and not overwrite:
-        raise BadInput(f"--out {folder} holds an earlier demo: choose another folder or pass "
+    earlier = [p.name for p in (out.glob("*") if out.is_dir() else ())
+               if p.name == "report.html" or p.name.startswith("piano.")]
+    if earlier and not overwrite:
+        raise BadInput(f"--out {folder} holds an earlier demo ({', '.join(sorted(earlier)[:3])}"
+                       f"{', ...' if len(earlier) > 3 else ''}): choose another folder or pass "
                        "--overwrite")
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -194,7 +197,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
                  "material": material, "g_kpa": g_kpa, "ro_mm": ro, "placement": placement,
                  "tolerances": vars(tol), "nominal": nominal, "seed": seed,
                  "report": str(out / "report.html")}
-    report = {"doc": doc, "figures": {}, "steps": []}
+    report = {"doc": doc, "figures": {}}
 
     # 1. qualitative design
     res = sequence.solve(list(notes), max_solutions=1)
@@ -257,7 +260,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     from .run_piano import characterise_sim
 
     perf = out / "piano.h5"
-    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, True, meta=truth)
+    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, overwrite, meta=truth)
     lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
     if lost:
         _stop(report, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
@@ -346,7 +349,6 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
     from ..design.performance import Measured, Refused, plan_performance
     from ..protocols import registry, runfile
     from ..protocols.engine import Answers
-    from ..protocols.piano import key_events
     from ..protocols.runner import run_protocol
     from .run_piano import _export_midi, piano_params
     from .running import sim_setup
@@ -376,7 +378,6 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
     doc["midi"] = str(midi)
     report["figures"]["piano"] = perf.with_name("piano.png")
     registry.get("piano").figure(runfile.read(perf), res, str(report["figures"]["piano"]))
-    report["keys"] = key_events(runfile.read(perf))
     say(f"step 5/{STEPS} (performance): {len(res['played'])} of {len(notes)} notes, "
         + ("every note correct" if res["correct"] else
            f"differs from note {(res['first_wrong_note'] or 0) + 1}"))
