@@ -66,7 +66,7 @@ def main() -> None:
             if where == "pool":
                 with shell_pool(2) as ex:
                     out = {k: cl.yield_of(notes, a, cl.build(chart, a, G, RO, tol, d), sol.s_max,
-                                          sol.s_min, tol=tol, executor=ex, chunk=max(50, n // 40))
+                                          sol.s_min, tol=tol, executor=ex)
                            for k, a in designs.items()}
             else:
                 out = {k: cl.yield_of(notes, a, cl.build(chart, a, G, RO, tol, d), sol.s_max,

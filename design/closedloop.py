@@ -102,13 +102,6 @@ class Draws:
         return cls(rng.standard_normal((n, k)), u(), u(), u(), rng.uniform(0.0, 1.0, (n, k)),
                    rng.standard_normal((n, k)), rng.standard_normal((n, k)))
 
-    @property
-    def n(self) -> int:
-        return self.g.shape[0]
-
-    def rows(self, i: int) -> "Draws":
-        return Draws(*(getattr(self, f)[i : i + 1] for f in self.__dataclass_fields__))
-
 
 @dataclass(frozen=True)
 class Built:
@@ -127,7 +120,8 @@ class Built:
 
 def build(chart, acts: list[Actuator], g_kpa: float, ro_mm: float, tol: Tolerances,
           d: Draws) -> Built:
-    """The real actuators of ``d.n`` builds of ``acts`` (columns in the order of ``acts``)."""
+    """The real actuators of the builds ``d`` draws (a row each) of ``acts`` (a column each, in
+    the order of ``acts``)."""
     th0 = np.array([a.theta_deg for a in acts])[None, :]
     ts0 = np.array([a.ts_over_ro for a in acts])[None, :] * ro_mm
     gen = ro_mm * (1 - RI_OVER_RO) / np.cos(np.radians(th0))  # generator length, mm
@@ -274,13 +268,15 @@ def close_pairs(names, b: Built, s_max, s_min, gap_kpa: float, rows=None, *,
 
 def yield_of(notes, acts: list[Actuator], b: Built, s_max, s_min, *, tol: Tolerances,
              gap_kpa: float = PLAY_GAP_KPA, high_kpa: float = 60.0, executor=None,
-             chunk: int = 50, progress=None) -> YieldResult:
+             chunk: int | None = None, progress=None) -> YieldResult:
     """The yield of the builds ``b`` of ``acts``, their verdicts computed on ``executor``
     (anything with ``submit``: a process pool or a dask client) in chunks of ``chunk``
-    builds, or here when None. ``progress(k)`` is called with each chunk's size."""
+    builds (default: 40 chunks, at least 50 builds each), or here when None. ``progress(k)``
+    is called with each chunk's size."""
     names = [a.name for a in acts]
     kw = dict(meas_sigma_kpa=tol.meas_sigma_kpa, gap_kpa=gap_kpa, high_kpa=high_kpa)
     n = b.p_max.shape[0]
+    chunk = chunk or max(50, n // 40)
     fields = list(Built.__dataclass_fields__)
     jobs = [(tuple(notes), names, [getattr(b, f)[i : i + chunk] for f in fields], kw)
             for i in range(0, n, chunk)]

@@ -79,12 +79,18 @@ def write_report(path: Path, report: dict) -> None:
         parts.append("<h2>3–4. Manufactured and characterised (#4)</h2>")
         parts.append(_table(
             ["note", "G kPa (built)", "p_max design", "p_max true", "p_max measured",
-             "p_min design", "p_min true", "p_min measured", "PV run"],
+             "p_min design", "p_min true", "p_min measured", "PV run", "chart caution"],
             [[a["name"], _f(a["g_kpa_true"], 0), _f(a["p_max_kpa_design"]),
               _f(a["p_max_kpa_true"]), _f(a["p_max_kpa_measured"]),
               _f(a["p_min_kpa_design"]), _f(a["p_min_kpa_true"]),
-              _f(a["p_min_kpa_measured"]), html.escape(Path(a["pv_run"]).name)]
+              _f(a["p_min_kpa_measured"]), html.escape(Path(a["pv_run"]).name),
+              html.escape("; ".join(a.get("cautions", [])))]
              for a in doc["actuators"]]))
+        parts.append("<p>Pressures in kPa: designed (the chart at the designed geometry), true "
+                     "(the chart at the built geometry, times the built G: what the simulated "
+                     "actuator has) and measured (its PV characterisation). The chart's "
+                     "cautions are those of <code>design invert</code>: the simulated rig "
+                     "takes the chart at its word there, a real actuator may not.</p>")
     if "pv" in fig:
         parts.append(_img(fig["pv"], "measured PV curves"))
     parts.append("<h2>5. Performance (#7)</h2>")

@@ -59,6 +59,20 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     return curve, float(np.floor(volume))
 
 
+def _cautions(chart, a) -> list[str]:
+    """Where the chart is least trustworthy at an actuator's geometry (as `design invert`
+    warns): the cone buckles before its axisymmetric p_max, or the p_min state is folded."""
+    from .design_shell import BUCKLE_WARN, FOLD_WARN
+
+    out = []
+    q = chart.quantities
+    if "buckle" in q and float(chart.value("buckle", a.theta_deg, a.ts_over_ro)) < BUCKLE_WARN:
+        out.append("buckles before its axisymmetric p_max: a real shell's p_max may be lower")
+    if "fold" in q and float(chart.value("fold", a.theta_deg, a.ts_over_ro)) >= FOLD_WARN:
+        out.append("the p_min state is folded through itself: p_min least trustworthy")
+    return out
+
+
 def _keys_for(cfg, names: list[str]):
     """The simulated rig with a key contact for every note of the melody: the keyboard's
     (D4 G4 A4 B4 C5 D5 on pins 4-8 and 10) where it has them, free digital pins otherwise."""
@@ -272,7 +286,8 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
                          "g_kpa_true": truth[a.name]["g_kpa"],
                          "p_max_kpa_measured": th[a.name]["p_max_kpa"],
                          "p_min_kpa_measured": th[a.name]["p_min_kpa"],
-                         "pv_run": str(th[a.name]["source"])} for a in acts]
+                         "pv_run": str(th[a.name]["source"]),
+                         "cautions": _cautions(chart, a)} for a in acts]
     say(f"step 4/{STEPS} (characterisation): measured "
         + ", ".join(f"{n} {r['p_max_kpa']:.2f}/{r['p_min_kpa']:.2f}" for n, r in th.items())
         + " kPa")
@@ -329,12 +344,17 @@ def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply,
     draws = cl.Draws.sample(builds, len(sol.s_max), seed + 1)
     t = time.monotonic()
     results = {}
-    with cl.executor(builds, workers, scheduler) as ex:
+    from tqdm import tqdm
+
+    # a bar only where it is worth watching (1,000 builds take about a second)
+    with cl.executor(builds, workers, scheduler) as ex, tqdm(
+            total=builds * len(designs), unit="build", desc="yield", leave=False,
+            disable=builds < cl.IN_PROCESS_BELOW) as bar:
         for name, acts in designs.items():
             b = cl.build(chart, acts, g_kpa, ro, tol, draws)
             results[name] = cl.yield_of(notes, acts, b, sol.s_max, sol.s_min, tol=tol,
-                                        gap_kpa=play_gap, high_kpa=supply,
-                                        executor=ex).as_dict()
+                                        gap_kpa=play_gap, high_kpa=supply, executor=ex,
+                                        progress=bar.update).as_dict()
     doc = report["doc"]
     doc["yield"] = {k: v["yield"] for k, v in results.items()}
     doc["yield_detail"] = results
