@@ -6,7 +6,7 @@ them with scatter, runs the 1,000-build yield Monte Carlo of both placements and
 report. Each command runs ``--repeat`` times, alternating; reported: the median wall time of
 each and their ratio (the issue's limit: the demo under 2 minutes).
 
-    ./dev bench bench_demo [--repeat 2]
+    ./dev bench bench_demo [--repeat 3]
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -33,7 +34,7 @@ def timed(args, cwd) -> tuple[float, dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3)
     n = ap.parse_args().repeat
     walls = {"demo": [], "run piano": []}
     for i in range(n):
@@ -46,8 +47,8 @@ def main() -> None:
             walls["run piano"].append(w)
             assert res["correct"]
         print(f"round {i + 1}: demo {walls['demo'][-1]:.1f} s, run piano "
-              f"{walls['run piano'][-1]:.1f} s")
-    med = {k: sorted(v)[len(v) // 2] for k, v in walls.items()}
+              f"{walls['run piano'][-1]:.1f} s ({walls['demo'][-1] / walls['run piano'][-1]:.2f}x)")
+    med = {k: statistics.median(v) for k, v in walls.items()}
     print(f"median of {n}: demo {med['demo']:.1f} s, run piano {med['run piano']:.1f} s: the "
           f"demo takes {med['demo'] / med['run piano']:.2f}x run piano's time "
           f"({'under' if med['demo'] < 120 else 'OVER'} the 2 min limit)")
