@@ -4,6 +4,7 @@ paper's rules on the same draws."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import subprocess
@@ -213,15 +214,25 @@ def test_a_verdict_names_how_a_build_fails():
 
 
 def test_an_ordering_that_cannot_play_is_an_order_failure():
-    # A and C swapped in p_max from an ordering that plays: if the result plays no signal
-    sol = solver.solve(TUNE, max_solutions=10).solutions
+    # every ordering of p_max and of p_min: "ok" if the solver plays it, else "order"
+    sol = solver.solve(TUNE, max_solutions=50).solutions
     playable = {(tuple(s.s_max), tuple(s.s_min)) for s in sol}
-    for perm in ([0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]):
-        pmax = [10.0 + 5 * perm[i] for i in range(3)]
-        pmin = [2.0 + 2 * i for i in range(3)]
+    good = [10.0 + 5 * sol[0].s_max.index(n) for n in NAMES]
+    good_min = [2.0 + 2 * sol[0].s_min.index(n) for n in NAMES]
+    kinds = set()
+    for pa, pb in itertools.product(itertools.permutations(range(3)), repeat=2):
+        pmax = [10.0 + 5 * pa[i] for i in range(3)]
+        pmin = [2.0 + 2 * pb[i] for i in range(3)]
         s_max = tuple(sorted(NAMES, key=lambda n: pmax[NAMES.index(n)]))
-        want = "ok" if (s_max, tuple(NAMES)) in playable else "order"
-        assert _v(pmax, pmin) == want
+        s_min = tuple(sorted(NAMES, key=lambda n: pmin[NAMES.index(n)]))
+        want = "ok" if (s_max, s_min) in playable else "order"
+        assert _v(pmax, pmin) == want, (s_max, s_min)
+        kinds.add(want)
+        if want == "order":
+            # the signal follows the measured thresholds, not the true ones: true ones in an
+            # order that plays, measured in this one, is still an order failure
+            assert _v(good, good_min, meas_max=pmax, meas_min=pmin) == "order", (s_max, s_min)
+    assert kinds == {"ok", "order"}
 
 
 def test_an_executor_gives_the_same_verdicts_as_this_process(chart, ode, placements):
@@ -326,3 +337,27 @@ def test_an_earlier_demo_is_not_overwritten(tmp_path, name):
     p = run("demo", "--out", "D", cwd=tmp_path, timeout=120)
     assert p.returncode == 2 and "--overwrite" in p.stderr
     assert (tmp_path / "D" / name).read_text() == "earlier"
+
+
+def test_the_demos_yield_builds_both_placements_on_the_same_draws(tmp_path, chart, ode,
+                                                                  placements, monkeypatch):
+    """"Side by side on the same samples": one set of draws, from seed + 1, for both."""
+    from snapbench.cli import demo
+
+    seen = []
+    real = cl.build
+
+    def spy(chart, acts, g_kpa, ro_mm, tol, d):
+        seen.append((acts[0].name, d.g.copy(), d.ts.copy(), d.align.copy()))
+        return real(chart, acts, g_kpa, ro_mm, tol, d)
+
+    monkeypatch.setattr(cl, "build", spy)
+    report = {"doc": {}, "figures": {}}
+    demo._yield(report, chart, placements, ODE, ode, 701.0, 10.0, cl.Tolerances(),
+                cl.PLAY_GAP_KPA, 60.0, 50, 4, 1, None, tmp_path, lambda *a: None)
+    assert len(seen) == 2
+    want = cl.Draws.sample(50, 6, 5)
+    for _, g, ts, align in seen:
+        assert np.array_equal(g, want.g) and np.array_equal(ts, want.ts)
+        assert np.array_equal(align, want.align)
+    assert set(report["doc"]["yield"]) == {"rules", "robust"}
