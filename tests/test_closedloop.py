@@ -341,7 +341,8 @@ def test_an_earlier_demo_is_not_overwritten(tmp_path, name):
 
 def test_the_demos_yield_builds_both_placements_on_the_same_draws(tmp_path, chart, ode,
                                                                   placements, monkeypatch):
-    """"Side by side on the same samples": one set of draws, from seed + 1, for both."""
+    """The issue's "side by side on the same samples": one set of draws, from seed + 1, for
+    both placements."""
     from snapbench.cli import demo
 
     seen = []
