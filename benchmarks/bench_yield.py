@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -89,7 +90,7 @@ def main() -> None:
 
     if args.chain:
         print(f"\n2. the Monte Carlo's verdict vs the whole chain, seeds 0..{args.chain - 1}")
-        agree, total, t_chain = 0, 0, []
+        agree, total, t_chain, t_mcs = 0, 0, [], []
         for name, acts in designs.items():
             for seed in range(args.chain):
                 d = cl.Draws.sample(1, 6, seed)
@@ -98,6 +99,7 @@ def main() -> None:
                 v = cl.verdicts(notes, [a.name for a in acts], b,
                                 meas_sigma_kpa=tol.meas_sigma_kpa)[0]
                 t_mc = time.perf_counter() - t
+                t_mcs.append(t_mc)
                 with tempfile.TemporaryDirectory() as tmp:
                     t = time.perf_counter()
                     p = subprocess.run([sys.executable, "-m", "snapbench.cli", "demo",
@@ -115,9 +117,9 @@ def main() -> None:
                 print(f"  {name:6} seed {seed}: Monte Carlo {v:7} chain {how:18} "
                       f"{'agree' if same else 'DISAGREE'}  ({t_mc * 1e3:.1f} ms vs "
                       f"{t_chain[-1]:.0f} s)")
-        med = sorted(t_chain)[len(t_chain) // 2]
-        print(f"  agreement {agree} of {total}; one build: whole chain {med:.0f} s (median) "
-              f"vs Monte Carlo {1e3 * t_mc:.1f} ms")
+        print(f"  agreement {agree} of {total}; one build (medians): whole chain "
+              f"{statistics.median(t_chain):.0f} s vs Monte Carlo "
+              f"{1e3 * statistics.median(t_mcs):.1f} ms")
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import log_ndtr
 
 from .demonstrator import Actuator, DemonstratorError, allowed, design_actuators
 from .performance import Measured, Refused, place_levels
@@ -280,18 +281,12 @@ def yield_of(notes, acts: list[Actuator], b: Built, s_max, s_min, *, tol: Tolera
     fields = list(Built.__dataclass_fields__)
     jobs = [(tuple(notes), names, [getattr(b, f)[i : i + chunk] for f in fields], kw)
             for i in range(0, n, chunk)]
+    futs = None if executor is None else [executor.submit(_chunk, j) for j in jobs]
     out: list[str] = []
-    if executor is None:
-        for j in jobs:
-            out += _chunk(j)
-            if progress:
-                progress(len(j[2][0]))
-    else:
-        futs = [executor.submit(_chunk, j) for j in jobs]
-        for j, f in zip(jobs, futs):
-            out += f.result()
-            if progress:
-                progress(len(j[2][0]))
+    for k, j in enumerate(jobs):
+        out += _chunk(j) if futs is None else futs[k].result()
+        if progress:
+            progress(len(j[2][0]))
     reasons = {r: out.count(r) for r in ("order", "levels", "played", "chart") if r in out}
     failed = [i for i, v in enumerate(out) if v != "ok"]
     pairs = close_pairs(names, b, s_max, s_min, gap_kpa, failed, high_kpa=high_kpa)
@@ -345,10 +340,16 @@ def _spread(chart, theta, ts, g_kpa, ro_mm, tol: Tolerances, name: str) -> np.nd
     return g_kpa * np.hypot(tol.g_sigma * v, geo)
 
 
-def _log_phi(z):
-    from scipy.special import log_ndtr
+def _log_apart(lo, hi, s_lo, s_hi, gap_kpa: float):
+    """log P(hi - lo >= gap_kpa) for independent normal thresholds with means lo, hi and
+    standard deviations s_lo, s_hi (kPa; a fixed bound has s = 0)."""
+    return log_ndtr((hi - lo - gap_kpa) / np.hypot(s_lo, s_hi))
 
-    return log_ndtr(z)
+
+def _end_margin(gap_kpa: float, tol: Tolerances) -> float:
+    """How far (kPa) the lowest p_min must stay above 0 and the highest p_max below the supply
+    in the yield's smooth estimate."""
+    return gap_kpa / 2 + 3 * tol.meas_sigma_kpa
 
 
 def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Tolerances, *,
@@ -373,7 +374,7 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
     P, Q = cand["p_max"], cand["p_min"]
     SP = _spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_max")
     SQ = _spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_min")
-    floor_m = gap_kpa / 2 + 3 * tol.meas_sigma_kpa
+    floor_m = _end_margin(gap_kpa, tol)
     if start is None:
         try:
             start = rules_placement(chart, s_max, s_min, g_kpa, supply_kpa=supply_kpa,
@@ -397,14 +398,14 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
             k = r[x]
             if k > 0:
                 j = pos[names.index(order[k - 1])]
-                tot += _log_phi((V[c] - V[j] - gap_kpa) / np.hypot(S[c], S[j]))
+                tot += _log_apart(V[j], V[c], S[j], S[c], gap_kpa)
             if k + 1 < len(order):
                 j = pos[names.index(order[k + 1])]
-                tot += _log_phi((V[j] - V[c] - gap_kpa) / np.hypot(S[c], S[j]))
+                tot += _log_apart(V[c], V[j], S[c], S[j], gap_kpa)
         if rmin[x] == 0:
-            tot += _log_phi((Q[c] - floor_m) / SQ[c])
+            tot += _log_apart(floor_m, Q[c], 0.0, SQ[c], 0.0)
         if rmax[x] == len(s_max) - 1:
-            tot += _log_phi((supply_kpa - floor_m - P[c]) / SP[c])
+            tot += _log_apart(P[c], supply_kpa - floor_m, SP[c], 0.0, 0.0)
         return tot
 
     everything = np.arange(P.size)
@@ -435,8 +436,9 @@ def log_yield_estimate(chart, acts, s_max, s_min, g_kpa, ro_mm, tol, *, gap_kpa=
     tot = 0.0
     for order, V, S in ((s_max, P, SP), (s_min, Q, SQ)):
         for a, b in zip(order, order[1:]):
-            tot += float(_log_phi((V[i[b]] - V[i[a]] - gap_kpa) / math.hypot(S[i[a]], S[i[b]])))
-    m = gap_kpa / 2 + 3 * tol.meas_sigma_kpa
-    tot += float(_log_phi((Q[i[s_min[0]]] - m) / SQ[i[s_min[0]]]))
-    tot += float(_log_phi((supply_kpa - m - P[i[s_max[-1]]]) / SP[i[s_max[-1]]]))
+            tot += float(_log_apart(V[i[a]], V[i[b]], S[i[a]], S[i[b]], gap_kpa))
+    m = _end_margin(gap_kpa, tol)
+    lo, hi = i[s_min[0]], i[s_max[-1]]
+    tot += float(_log_apart(m, Q[lo], 0.0, SQ[lo], 0.0))
+    tot += float(_log_apart(P[hi], supply_kpa - m, SP[hi], 0.0, 0.0))
     return tot

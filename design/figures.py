@@ -6,12 +6,18 @@ import math
 from pathlib import Path
 
 
-def plot_s24(cells: list[dict], path: str | Path) -> None:
-    """Three panels like Fig. S24: alpha, log10 mu and log10 eta over (n, h). PNG or SVG."""
+def _plt():
+    """matplotlib's pyplot, headless (Agg): figures are files here, never windows."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+def plot_s24(cells: list[dict], path: str | Path) -> None:
+    """Three panels like Fig. S24: alpha, log10 mu and log10 eta over (n, h). PNG or SVG."""
+    plt = _plt()
     import numpy as np
 
     n_max = max(c["n"] for c in cells)
@@ -55,10 +61,7 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
     an inset of the achievable (p_max, p_min) range. ``markers``:
     (label, theta_deg, ts_over_ro) to place, as in Fig. S25; ``reference``: the same, drawn
     in grey (the paper's geometries, to compare). PNG or SVG by the suffix."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
     import numpy as np
 
     from .chart import QUANTITIES
@@ -129,10 +132,7 @@ def plot_shapes(model, curve, path: str | Path) -> None:
     of the way up, and the ends); beside the PV curve with those states marked.
     The cavity surface is red, magenta where the state's surface crosses itself (a fold the
     model lets pass through). Needs ``simulate(..., keep_states=True)``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
     import numpy as np
 
     from .shell.model import thresholds
@@ -224,10 +224,7 @@ def plot_preisach(chart, actuators, g_kpa: float, path: str | Path, *, candidate
     the S8 constraints allow (``candidates``: :func:`demonstrator.allowed`'s arrays).
     ``actuators``: objects with ``name``, ``p_max_kpa``, ``p_min_kpa``; their ranks along each
     axis are s_max and s_min. PNG or SVG by the suffix."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
     import numpy as np
 
     fig, ax = plt.subplots(figsize=(5.6, 5.0), constrained_layout=True)
@@ -261,10 +258,7 @@ def plot_yield(results: dict, path: str | Path) -> None:
     """The yield of each placement with its 95 % interval, and the neighbouring thresholds
     that most often ended too close in the builds that failed. ``results``: placement name ->
     :meth:`closedloop.YieldResult.as_dict`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plt()
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8), constrained_layout=True,
                                gridspec_kw={"width_ratios": [1, 2]})

@@ -366,19 +366,16 @@ def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply,
 
 
 def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
-    from ..design.performance import Measured, Refused, plan_performance
+    from ..design.performance import Refused
     from ..protocols import registry, runfile
     from ..protocols.engine import Answers
     from ..protocols.runner import run_protocol
-    from .run_piano import _export_midi, piano_params
+    from .run_piano import _export_midi, piano_params, plan
     from .running import sim_setup
 
     doc = report["doc"]
-    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
-                            r["p_min_std_kpa"]) for n, r in th.items()}
     try:
-        sig, levels, s_max, s_min = plan_performance(notes, measured, gap_kpa=play_gap,
-                                                     high_kpa=cfg.valve.max_kpa)
+        sig, levels, s_max, s_min = plan(notes, th, play_gap, cfg.valve.max_kpa)
     except Refused as e:
         doc["stopped"] = {"step": 5, "what": "performance", "reason": f"refused: {e}"}
         say(f"step 5/{STEPS} (performance): refused: {e}; the valve has not moved")

@@ -139,6 +139,16 @@ def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwr
     return th, line
 
 
+def plan(notes, th: dict, gap_kpa: float, high_kpa: float):
+    """The performance of ``notes`` on the thresholds ``th`` (rows as :func:`_row` makes them):
+    (signal, levels kPa, s_max, s_min); raises :class:`..design.performance.Refused`."""
+    from ..design.performance import Measured, plan_performance
+
+    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
+                            r["p_min_std_kpa"]) for n, r in th.items()}
+    return plan_performance(notes, measured, gap_kpa=gap_kpa, high_kpa=high_kpa)
+
+
 def piano_params(notes, th: dict, sig, levels, s_max, s_min, step_s: float, gap_kpa: float):
     """The piano protocol's parameters for a planned performance."""
     from ..protocols.piano import PianoParams
@@ -202,7 +212,7 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
 
     Exit status: 0 every note right, 1 refused, stopped, or a note wrong, 2 bad input.
     """
-    from ..design.performance import Measured, Refused, plan_performance
+    from ..design.performance import Refused
     from ..instruments.config import load
 
     notes = _melody(melody, notes_text, midi)
@@ -231,11 +241,8 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
     else:
         raise BadInput("the actuators' thresholds are needed: --thresholds FILE.json or "
                        "--pv NOTE=RUN.h5 for each")
-    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
-                            r["p_min_std_kpa"]) for n, r in th.items()}
     try:
-        sig, levels, s_max, s_min = plan_performance(notes, measured, gap_kpa=gap_kpa,
-                                                     high_kpa=cfg.valve.max_kpa)
+        sig, levels, s_max, s_min = plan(notes, th, gap_kpa, cfg.valve.max_kpa)
     except Refused as e:
         click.echo(f"refused: {e}; the valve has not moved", err=True)
         sys.exit(EXIT_NO_SOLUTION)
