@@ -317,11 +317,16 @@ def test_midi_melodies(tmp_path):
     (["--alignment", "2mm"], "--alignment"),
     (["--scheduler", "localhost"], "--scheduler"),
     (["--midi", "notmidi.mid"], "notmidi.mid"),
+    (["--midi", "cut.mid"], "cut.mid: it ends early"),
+    (["--notes", ""], "no notes given"),  # not taken for its absence (Ode to Joy)
     (["--melody", "ode-to-joy", "--notes", "A B"], "give the melody once"),
     (["--out", "afile"], "is a file"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, needle):
     (tmp_path / "notmidi.mid").write_text("not a MIDI file")
+    write_midi(tmp_path / "cut.mid", "G4 A4 G4".split())
+    whole = (tmp_path / "cut.mid").read_bytes()
+    (tmp_path / "cut.mid").write_bytes(whole[: len(whole) // 2])
     (tmp_path / "afile").write_text("")
     argv = list(args) if "--out" in args else [*args, "--out", "D"]
     p = run("demo", *argv, cwd=tmp_path, timeout=120)
@@ -362,3 +367,49 @@ def test_the_demos_yield_builds_both_placements_on_the_same_draws(tmp_path, char
         assert np.array_equal(g, want.g) and np.array_equal(ts, want.ts)
         assert np.array_equal(align, want.align)
     assert set(report["doc"]["yield"]) == {"rules", "robust"}
+
+
+def test_a_killed_characterisation_resumes_with_the_built_actuator(tmp_path, demo):
+    """SIGKILL the demo in its first PV run (preconditioning), then that run's resume (in the
+    measurement), and finish it with `run pv --resume`: one continuous record of the same
+    built actuator (its run file holds the curve's keys), every cycle once, and thresholds as
+    the uninterrupted demo measured them."""
+    import os
+    import random
+
+    from crash import run_until
+    from snapbench.protocols import runfile
+
+    seed = int(os.environ.get("SNAPBENCH_KILL_SEED") or int.from_bytes(os.urandom(4), "little"))
+    rng = random.Random(seed)
+    # G4's PV run (the default demo's first): 6,542 rows, measurement from row ~4,670; a kill
+    # aims 600 rows before the end, which a poll every 20 ms can let pass (crash.MARGIN_ROWS)
+    moments = [("rows", rng.randrange(200, 4300)), ("rows", rng.randrange(4900, 5900))]
+    out = tmp_path / "D" / "piano.G4.pv.h5"
+    seen = []
+    for args, moment in zip((["demo", "--out", str(tmp_path / "D"), "--yield", "0"],
+                             ["run", "pv", "--resume", str(out), "--yes"]), moments):
+        assert run_until(args, out, moment) == "killed", (seed, moment)
+        seen.append(runfile.read(out).samples["t_s"].copy())
+    p = run("run", "pv", "--resume", str(out), "--yes", "--json")
+    assert p.returncode == 0, (seed, p.stderr[-500:])
+    r = runfile.read(out)
+    m = r.measurement()
+    assert r.status == "resumed" and sum(e["kind"] == "attempt" for e in r.events) == 3, seed
+    strokes = list(zip(m["cycle"].tolist(), m["stroke"].tolist()))
+    assert sorted(set(m["cycle"].tolist())) == [0, 1, 2], seed
+    assert len({strokes.count(s) for s in set(strokes)}) == 1 and len(set(strokes)) == 6, seed
+    t = r.samples["t_s"]
+    assert np.all(np.diff(t) > 0), seed
+    assert all(np.array_equal(t[:s.size], s) for s in seen), seed  # no earlier row lost
+    ref = next(a for a in demo[1]["actuators"] if a["name"] == "G4")
+    for k in ("p_max", "p_min"):
+        got = r.analysis[f"{k}_kpa"]
+        sigma = r.analysis[f"{k}_std_kpa"]
+        assert abs(got - ref[f"{k}_kpa_measured"]) <= max(3 * sigma, 0.01), (seed, k, got, ref)
+    # the whole curve, not only its thresholds: the same actuator, not one of its p_max and p_min
+    whole = runfile.read(demo[0] / "DEMO" / "piano.G4.pv.h5").analysis["curve"]
+    for name, cur in r.analysis["curve"].items():
+        assert np.array_equal(cur["volume_ul"], whole[name]["volume_ul"]), (seed, name)
+        dp = np.nanmax(np.abs(np.subtract(cur["p_kpa"], whole[name]["p_kpa"])))
+        assert dp < 0.05, (seed, name, dp)

@@ -89,7 +89,8 @@ def read_midi(path: str | Path) -> list[str]:
     except IsADirectoryError:
         raise DesignError(f"{path}: is a folder, not a MIDI file") from None
     except (OSError, EOFError, ValueError, KeyError, IndexError) as e:
-        raise DesignError(f"cannot read MIDI file {path}: {e}") from None
+        why = str(e) or ("it ends early" if isinstance(e, EOFError) else type(e).__name__)
+        raise DesignError(f"cannot read MIDI file {path}: {why}") from None
     if mid.type == 2:
         raise DesignError(f"{path}: a type 2 MIDI file (independent patterns) has no single "
                           "melody; export it as type 0 or 1")

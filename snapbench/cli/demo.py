@@ -30,7 +30,8 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     """A built actuator's PV curve: its thresholds, and the isochoric snap volumes and the
     volumes at p_max and p_min the chart gives at its geometry (µL); the path between them is
     :func:`..mocks.physics.synthetic_curve`'s S-curve, so that only what the chart knows is
-    taken from it. Returns (curve, the PV run's volume in µL)."""
+    taken from it. Returns (the curve's keys for :func:`..mocks.physics.synthetic_curve`, the
+    PV run's volume in µL)."""
     import numpy as np
 
     from ..mocks.physics import synthetic_curve
@@ -46,8 +47,10 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     # past the snap the everted shell stiffens back to p_max by twice the snap volume: the
     # scale of Fig. 2A's, whatever the actuator's size
     p_after = p_min + 0.45 * (p_max * (up / v_pmax) * np.exp(1 - up / v_pmax) - p_min)
-    curve = synthetic_curve(p_max, p_min, v_pmax=v_pmax, v_up=up, v_pmin=v_pmin, v_down=down,
-                            v_end=2.5 * up, slope_up=max(p_max - p_after, 0.0) / up)
+    keys = {k: float(v) for k, v in dict(
+        p_max=p_max, p_min=p_min, v_pmax=v_pmax, v_up=up, v_pmin=v_pmin, v_down=down,
+        v_end=2.5 * up, slope_up=max(p_max - p_after, 0.0) / up).items()}
+    curve = synthetic_curve(**keys)
     # the PV run goes 30 % past the snap, less where its preconditioning (50 % beyond the
     # range) would take the everted shell near the rig's 60 kPa ceiling
     v, p, _ = curve.branch_arrays(curve.n_branches - 1)
@@ -56,7 +59,7 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     if volume < 1.05 * up:
         raise BadInput(f"an actuator with p_max {p_max:.1f} kPa cannot be characterised past "
                        f"its snap below the rig's {ceiling_kpa:g} kPa ceiling")
-    return curve, float(np.floor(volume))
+    return keys, float(np.floor(volume))
 
 
 def _cautions(chart, a) -> list[str]:
@@ -175,7 +178,9 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     from .run_piano import _melody
 
     t0 = time.monotonic()
-    notes = _melody(melody or (None if notes_text or midi else "ode-to-joy"), notes_text, midi)
+    if melody is None and notes_text is None and midi is None:
+        melody = "ode-to-joy"
+    notes = _melody(melody, notes_text, midi)
     tol = cl.Tolerances(_percent(g_text, "--g-scatter"),
                         length_mm(mach_text, "--machining", positive=False),
                         length_mm(align_text, "--alignment", positive=False),
@@ -255,15 +260,13 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     draws = cl.Draws.sample(1, len(acts), seed)
     built = cl.build(chart, acts, g_kpa, ro, cl.Tolerances.none() if nominal else tol, draws)
     from ..instruments.config import load
-    from ..mocks.physics import ActuatorModel
 
     cfg = _keys_for(load("sim"), [a.name for a in acts])
     models, truth = {}, {}
     for i, a in enumerate(acts):
         pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
-        curve, volume = _curve(chart, built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax,
-                               pmin, cfg.valve.max_kpa)
-        models[a.name] = (ActuatorModel(curve, name=a.name), volume)
+        models[a.name] = _curve(chart, built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax,
+                                pmin, cfg.valve.max_kpa)
         truth[a.name] = {"p_max": pmax, "p_min": pmin, "g_kpa": float(built.g_kpa[0, i]),
                          "theta_deg": float(built.theta_deg[0, i]),
                          "ts_over_ro": float(built.ts_over_ro[0, i])}
@@ -274,7 +277,8 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     from .run_piano import characterise_sim
 
     perf = out / "piano.h5"
-    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, overwrite, meta=truth)
+    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, overwrite,
+                                meta={n: {"built": t} for n, t in truth.items()})
     lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
     if lost:
         _stop(report, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "

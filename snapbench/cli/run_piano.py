@@ -41,13 +41,14 @@ def parse_piano(spec: str) -> dict[str, tuple[float, float]]:
 def _melody(melody, notes_text, midi):
     from ..design.sequence.melodies import builtin, parse_notes, read_midi
 
-    given = [x for x in (melody, notes_text, midi) if x]
+    # an option given empty is given: it is refused as empty, not taken for its absence
+    given = [x for x in (melody, notes_text, midi) if x is not None]
     if len(given) != 1:
         raise BadInput("give the melody once: --melody NAME, --notes \"B4 B4 C5 ...\" or "
                        "--midi FILE.mid")
-    if melody:
+    if melody is not None:
         return builtin(melody)
-    if notes_text:
+    if notes_text is not None:
         return parse_notes(notes_text)
     return read_midi(midi)
 
@@ -97,21 +98,22 @@ def _row(res: dict, source) -> dict:
 
 
 def sim_models(piano: dict) -> dict:
-    """The simulated piano's actuators: ``{note: (p_max, p_min)}`` (kPa) -> {note: (model,
-    PV run volume in µL)}."""
-    from ..mocks.physics import ActuatorModel, synthetic_curve
-
-    return {n: (ActuatorModel(synthetic_curve(pmax, pmin), name=n), PV_VOLUME_UL)
-            for n, (pmax, pmin) in piano.items()}
+    """The simulated piano's actuators: ``{note: (p_max, p_min)}`` (kPa) -> {note: (the
+    simulated actuator's keys, PV run volume in µL)}."""
+    return {n: ({"p_max": pmax, "p_min": pmin}, PV_VOLUME_UL) for n, (pmax, pmin) in piano.items()}
 
 
 def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwrite: bool,
                      meta: dict | None = None):
-    """PV-characterise every simulated actuator (``models``: {note: (ActuatorModel, PV volume
-    µL)}), one run file each beside ``out`` (``OUT.NOTE.pv.h5``); (thresholds, the conditioned
-    actuators for the line). ``meta``: per note, what the run file records as the truth."""
+    """PV-characterise every simulated actuator, one run file each beside ``out``
+    (``OUT.NOTE.pv.h5``); (thresholds, the conditioned actuators for the line). ``models``:
+    {note: (keys, PV volume µL)}, the keys as :func:`..mocks.rig.actuator_from_keys` takes
+    them; the run file records them, so that `run pv --resume` continues a killed
+    characterisation with the same actuator. ``meta``: per note, more for the run file's
+    actuator record."""
     import os
 
+    from ..mocks.rig import actuator_from_keys
     from ..protocols import registry
     from ..protocols.engine import Answers
     from ..protocols.pv import PVParams
@@ -123,16 +125,18 @@ def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwr
         if p.exists() and not overwrite:
             raise BadInput(f"{p} exists (an earlier characterisation): --overwrite replaces it")
     th, line = {}, {}
-    for note, (act, volume) in models.items():
+    for note, (keys, volume) in models.items():
+        act = actuator_from_keys(keys)
+        act.name = note
         if os.path.exists(paths[note]):
             os.unlink(paths[note])
         click.echo(f"characterising {note} (PV, {cycles} cycles) -> {paths[note]}", err=True)
-        truth = (meta or {}).get(note) or {"p_max": act.curve.p_max, "p_min": act.curve.p_min}
         res = run_protocol(registry.get("pv"), paths[note], cfg,
                            PVParams(volume_ul=volume, cycles=cycles),
                            answers=Answers(yes=yes, ask=input),
                            sim_options={"actuator": act},
-                           actuator_meta={"id": f"sim piano {note}", "simulated": truth},
+                           actuator_meta={"id": f"sim piano {note}", "simulated": keys,
+                                          **(meta or {}).get(note, {})},
                            progress=False).analysis
         th[note] = _row(res, paths[note])
         line[note] = act  # the same actuator, conditioned by its characterisation
