@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import select
 import threading
+import time
 from typing import Callable
 
 from ..errors import one_line
@@ -79,12 +80,17 @@ def _board_class():
 class FirmataLink:
     """One Arduino running ConfigurableFirmata, opened with the unmodified pyfirmata2.
 
-    pyfirmata2's sysex handler table is shared by every Board of the process, so one link owns
-    the AccelStepper handler and dispatches replies to the registered listeners.
+    Opening it resets the board's Firmata state (SYSTEM_RESET: every stepper freed, every pin
+    back to a low output, as an Uno that the port's DTR line resets starts), reads the
+    greeting and, on snapbench's own firmware, arms its host-loss watchdog and keeps it fed
+    from a thread. pyfirmata2's sysex handler table is shared by every Board of the process, so
+    one link owns the AccelStepper handler and dispatches replies to the registered listeners.
     """
 
     def __init__(self, port: str, *, baud: int = 57600, setup_wait_s: float = 5.0,
-                 sampling_ms: int = 20) -> None:
+                 sampling_ms: int = 20, watchdog_s: float = 0.0) -> None:
+        """``watchdog_s``: how long the board may hear nothing from this computer before it
+        stops the pump and vents the valve (0: not armed; only snapbench's firmware has it)."""
         import pyfirmata2
         import serial
 
@@ -99,19 +105,39 @@ class FirmataLink:
                 "arduino", f"cannot open {port}: {one_line(str(e))}",
                 "the USB cable, the port name in the rig config and that no other program "
                 "holds the port") from None
+        self.closed = False
         self._stepper_listeners: list[Callable[[list[int]], None]] = []
         self._lock = threading.Lock()
         self._pong = threading.Condition()
         self._pongs = 0
+        self.messages: list[str] = []  # the board's STRING_DATA notes, in order
+        self.tripped: str | None = None  # the watchdog's note, once it has stopped the rig
+        self.watchdog_s = 0.0
+        self._last_write = time.monotonic()
+        self._stop = threading.Event()
         self.board.add_cmd_handler(fc.ACCELSTEPPER, self._on_stepper)
         self.board.add_cmd_handler(fc.REPORT_VERSION, self._on_version)
+        self.board.add_cmd_handler(fc.STRING_DATA, self._on_string)
         self.board.samplingOn(sampling_ms)
         self.sampling_s = sampling_ms / 1000.0  # the board reports analog inputs this often
-        self.closed = False
+        try:
+            self.write("arduino", lambda: self.board.sp.write(bytes([fc.SYSTEM_RESET])))
+            self.identify()
+            if watchdog_s > 0 and self.has_watchdog:
+                self._arm(watchdog_s)
+        except BaseException:
+            self.close()
+            raise
 
     @property
     def firmware(self) -> str | None:
         return self.board.firmware
+
+    @property
+    def has_watchdog(self) -> bool:
+        """The board runs snapbench's firmware (instruments/firmware), which has the host-loss
+        watchdog; stock ConfigurableFirmata has not."""
+        return self.board.firmware == fc.FIRMWARE_NAME
 
     def _on_stepper(self, *data: int) -> None:
         for fn in list(self._stepper_listeners):
@@ -122,6 +148,30 @@ class FirmataLink:
         with self._pong:
             self._pongs += 1
             self._pong.notify_all()
+
+    def _on_string(self, *data: int) -> None:
+        text = fc.decode_string(data)
+        self.messages.append(text)
+        if text.startswith(fc.WATCHDOG_NOTE):
+            self.tripped = text
+
+    def _arm(self, timeout_s: float) -> None:
+        body = fc.watchdog_arm(timeout_s)
+        self.watchdog_s = timeout_s
+        self.write("arduino", lambda: self.board.send_sysex(fc.WATCHDOG, body))
+        # a write every quarter of the timeout keeps it fed while the rig idles (a long stroke
+        # is one message at its start); the thread runs on the wall clock, as the board's does
+        threading.Thread(target=self._keepalive, args=(body, timeout_s / 4), daemon=True,
+                         name="firmata-keepalive").start()
+
+    def _keepalive(self, body: list[int], period_s: float) -> None:
+        while not self._stop.wait(period_s / 2):
+            if time.monotonic() - self._last_write < period_s:
+                continue
+            try:
+                self.write("arduino", lambda: self.board.send_sysex(fc.WATCHDOG, body))
+            except InstrumentError:
+                return  # lost, tripped or closed: nothing left to keep alive
 
     def sync(self, timeout_s: float = 1.0) -> None:
         """Barrier: return once everything the board sent before now has been handled.
@@ -151,22 +201,41 @@ class FirmataLink:
         self._stepper_listeners.append(fn)
 
     def alive(self) -> bool:
-        """The port is open, not hung up, and pyfirmata2's reader still runs."""
+        """The port is open, not hung up, pyfirmata2's reader still runs, and the board's
+        watchdog has not taken the rig out of this computer's hands."""
+        return self.problem() is None
+
+    def problem(self) -> tuple[str, str] | None:
+        """Why the link cannot be used, as (what happened, what to check), or None."""
+        if self.tripped is not None:
+            return (f"the board's host-loss watchdog stopped the pump and vented the valve "
+                    f"(\"{self.tripped}\")",
+                    "what kept this computer from writing to the board for that long (a hung "
+                    "or suspended process); the rig is safe; reconnect to go on")
         sp = getattr(self.board, "sp", None)
         thread = getattr(self.board, "samplerThread", None)
-        return bool(sp is not None and sp.is_open and not self.closed
-                    and thread is not None and thread.is_alive() and not _hung_up(sp))
+        if not (sp is not None and sp.is_open and not self.closed
+                and thread is not None and thread.is_alive() and not _hung_up(sp)):
+            return ("the serial link was lost",
+                    "the USB cable and the board's power, then reconnect")
+        return None
+
+    def ensure(self, instrument: str, during: str = "") -> None:
+        """InstrumentError for ``instrument`` if the link cannot be used (:meth:`problem`)."""
+        problem = self.problem()
+        if problem is not None:
+            what, check = problem
+            raise InstrumentError(instrument, f"{what} {during}".strip(), check)
 
     def sysex(self, instrument: str, cmd: int, body: list[int]) -> None:
         self.write(instrument, lambda: self.board.send_sysex(cmd, body))
 
     def write(self, instrument: str, fn: Callable[[], None]) -> None:
-        if not self.alive():
-            raise InstrumentError(instrument, "the serial link to the Arduino is lost",
-                                  "the USB cable and the board's power, then reconnect")
+        self.ensure(instrument)
         try:
             with self._lock:
                 fn()
+                self._last_write = time.monotonic()
         except self._serial_errors as e:
             raise InstrumentError(instrument, f"serial write failed ({e})",
                                   "the USB cable and the board's power, then reconnect") from None
@@ -174,9 +243,16 @@ class FirmataLink:
     def close(self) -> None:
         if self.closed:
             return
+        self._stop.set()
+        if self.watchdog_s and self.tripped is None:
+            # a deliberate close: the board is not to take the silence that follows for a crash
+            with contextlib.suppress(InstrumentError):
+                self.write("arduino", lambda: self.board.send_sysex(fc.WATCHDOG,
+                                                                    fc.watchdog_arm(0)))
         self.closed = True
         try:
-            self.board.exit()
+            with self._lock:
+                self.board.exit()
         except self._serial_errors:
             with contextlib.suppress(*self._serial_errors):
                 self.board.samplingOff()

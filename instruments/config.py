@@ -1,5 +1,6 @@
 """Rig configuration: one TOML file maps every instrument to its port, pins, channels and
-calibration. The built-in ``sim`` configuration (the paper's rig, simulated) is the default.
+calibration. The built-in ``sim`` configuration (the paper's rig, simulated) is the default
+when no file is given; a file must name its Arduino's port (``"sim"`` for the simulated rig).
 
 Errors name the key, the bad value and the expected form, e.g.
 ``rig config: pump.step_pin = -1: expected an integer pin number 0-127``.
@@ -24,6 +25,9 @@ class ArduinoConfig:
     port: str = "sim"  # a serial device such as /dev/ttyACM0, or "sim"
     baud: int = 57600
     setup_wait_s: float = 5.0  # pyfirmata2 waits this long after opening (board reset)
+    # snapbench's firmware stops the pump and vents the valve after this long without a word
+    # from this computer (a crash, a hang); 0: not armed
+    watchdog_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -175,6 +179,15 @@ class RigConfig:
     def simulated(self) -> bool:
         return self.arduino.port == "sim"
 
+    def simulated_instruments(self) -> list[str]:
+        """The instruments of this rig that are simulations: all of the built-in rig; the
+        transducer (and a valve on the DAQ) behind a simulated DAQ (``daq.backend = "sim:"``)."""
+        if self.simulated:
+            return ["arduino", "pump", "transducer", "valve", "keys"]
+        if self.daq.backend.startswith("sim:"):
+            return ["transducer", *(["valve"] if self.valve.output == "daq" else [])]
+        return []
+
     def snapshot(self) -> dict:
         """Every setting, for run files."""
         d = asdict(self)
@@ -205,6 +218,9 @@ def _check(cfg: RigConfig) -> None:
         _fail("arduino.port", a.port, 'a serial device path such as "/dev/ttyACM0", or "sim"')
     if a.baud not in (9600, 19200, 38400, 57600, 115200):
         _fail("arduino.baud", a.baud, "one of 9600, 19200, 38400, 57600, 115200")
+    if not (isinstance(a.watchdog_s, (int, float)) and not isinstance(a.watchdog_s, bool)
+            and (a.watchdog_s == 0 or 0.1 <= a.watchdog_s <= 16.0)):
+        _fail("arduino.watchdog_s", a.watchdog_s, "0 (off) or 0.1-16 s")
 
     def pin(key, val, optional=False):
         if optional and val is None:
@@ -325,6 +341,12 @@ def _load_file(path: Path) -> RigConfig:
         raise ConfigError(f"rig config {e}") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"rig config {path}: not valid TOML: {e}") from None
+    arduino = raw.get("arduino")
+    if not (isinstance(arduino, dict) and "port" in arduino):
+        # the dataclass default is the simulated rig: a file that forgot its port would run a
+        # whole simulation while the operator believes the bench is measuring
+        raise ConfigError(f"rig config {path}: no [arduino] port: name the board's serial port "
+                          '(e.g. port = "/dev/ttyACM0"), or port = "sim" for the simulated rig')
     sections = {}
     for key, value in raw.items():
         if key == "name":

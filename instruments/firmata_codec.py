@@ -30,8 +30,16 @@ SYSTEM_RESET = 0xFF
 START_SYSEX = 0xF0
 END_SYSEX = 0xF7
 REPORT_FIRMWARE = 0x79
+STRING_DATA = 0x71
 SAMPLING_INTERVAL = 0x7A
 CAPABILITY_QUERY = 0x6B
+
+# snapbench's firmware (instruments/firmware/snapbench): its name in the firmware report, and
+# its host-loss watchdog on the user-defined sysex 0x01, whose trip note starts WATCHDOG_NOTE
+FIRMWARE_NAME = "snapbench"
+WATCHDOG = 0x01
+WATCHDOG_NOTE = "watchdog:"
+WATCHDOG_MAX_MS = (1 << 14) - 1
 
 ACCELSTEPPER = 0x62
 STEPPER_CONFIG = 0x00
@@ -122,11 +130,16 @@ def decode_float(data) -> float:
 
 def stepper_config(device: int, step_pin: int, dir_pin: int, *, half_step: bool = True,
                    enable_pin: int | None = None) -> list[int]:
+    """The config body, ending in the pin-invert byte (0: no pin inverted).
+
+    The byte is optional in the protocol, but AccelStepperFirmata reads it whether or not it
+    was sent (``if (argc >= index)``, one past the message): without it, a byte the previous
+    long message left in the firmware's buffer would invert the direction pin."""
     iface = INTERFACE_DRIVER | (STEP_HALF if half_step else STEP_WHOLE)
     body = [STEPPER_CONFIG, device, iface | (1 if enable_pin is not None else 0), step_pin, dir_pin]
     if enable_pin is not None:
         body.append(enable_pin)
-    return body
+    return body + [0]
 
 
 def stepper_step(device: int, steps: int) -> list[int]:
@@ -159,6 +172,20 @@ def stepper_speed(device: int, steps_per_s: float) -> list[int]:
 
 def stepper_acceleration(device: int, steps_per_s2: float) -> list[int]:
     return [STEPPER_SET_ACCELERATION, device, *encode_float(steps_per_s2)]
+
+
+def watchdog_arm(timeout_s: float) -> list[int]:
+    """Body of snapbench's watchdog message: the timeout in ms as two 7-bit bytes (0 disarms)."""
+    ms = int(round(timeout_s * 1000))
+    if not 0 <= ms <= WATCHDOG_MAX_MS:
+        raise CodecError(f"watchdog timeout {timeout_s} s outside 0-{WATCHDOG_MAX_MS / 1000:g} s")
+    return [ms & 0x7F, ms >> 7 & 0x7F]
+
+
+def decode_string(data) -> str:
+    """A STRING_DATA body (each character as two 7-bit bytes, LSB first) as text."""
+    chars = [(data[i] | data[i + 1] << 7) & 0xFF for i in range(0, len(data) - 1, 2)]
+    return bytes(chars).decode("latin-1").rstrip("\0")
 
 
 def sysex(cmd: int, body: list[int]) -> bytes:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 from dataclasses import dataclass
 
+from . import firmata_codec as fc
 from .base import FirmataLink, InstrumentError
 from .clock import Clock
 from .config import KeysConfig
@@ -38,7 +39,17 @@ class KeyContacts:
             except Exception as e:  # noqa: BLE001 - pyfirmata2's pin errors
                 raise InstrumentError(self.NAME, f"pin {pin} for {note} unusable ({e})",
                                       "keys.pins in the rig config") from None
-            p.register_callback(lambda value, note=note: self._edge(note, bool(value)))
+            # against the pull-up a closed contact pulls the pin to GND: pressed reads 0
+            p.register_callback(lambda value, note=note: self._edge(note, bool(value) != cfg.pullup))
+        # the board answers each port's report request with the port at once, but pyfirmata2
+        # asks when the pin is made an input, before its callback exists here: ask again, now
+        # that somebody listens, and wait for the answer; a first read then waits out the
+        # debounce from it (a key held at connect is seen held)
+        for port in sorted({pin // 8 for pin in cfg.pins.values()}):
+            link.write(self.NAME, lambda port=port: link.board.sp.write(
+                bytes([fc.REPORT_DIGITAL | port, 1])))
+        link.sync()
+        self._settled_at = clock.now() + cfg.debounce_ms / 1000.0
 
     def _edge(self, note: str, value: bool) -> None:
         with self._lock:
@@ -73,5 +84,8 @@ class KeyContacts:
         return sorted(out, key=lambda e: e.t)
 
     def pressed(self) -> dict[str, bool]:
+        """Which keys are down now (debounced); the first call waits until the board's first
+        report has been stable for ``keys.debounce_ms``."""
+        self.clock.wait_until(self._settled_at)
         self.poll()
         return dict(self._state)

@@ -101,6 +101,15 @@ class SyringePump:
 
     def start(self, volume_ul: float, rate_ul_s: float) -> Move:
         """Start a stroke of ``volume_ul`` (+ dispense, - draw) at ``rate_ul_s``; returns at once."""
+        return self._start(self._steps_for(volume_ul), rate_ul_s, target=None)
+
+    def start_to(self, dispensed_ul: float, rate_ul_s: float) -> Move:
+        """Start a move to an absolute plunger position, ``dispensed_ul`` from where it was at
+        connect (the firmware's own count: a host that lost track still lands there)."""
+        target = self._steps_for(dispensed_ul)
+        return self._start(target - self.position, rate_ul_s, target=target)
+
+    def _start(self, steps: int, rate_ul_s: float, *, target: int | None) -> Move:
         if self._move is not None:
             raise InstrumentError(self.NAME, "a move is already running",
                                   "that the previous stroke was waited for")
@@ -108,20 +117,20 @@ class SyringePump:
             raise ValueError(
                 f"pump: rate {rate_ul_s} µL/s outside (0, {self.cfg.max_rate_ul_s}] µL/s "
                 "(pump.max_rate_ul_s)")
-        steps = self._steps_for(volume_ul)
         new_fill = self.fill_ul - steps * self.ul_per_step
         if new_fill < -1e-9 or new_fill > self.cfg.capacity_ul + 1e-9:
             raise InstrumentError(
                 self.NAME,
-                f"refusing to move {volume_ul:+.1f} µL: the syringe would hold {new_fill:.1f} µL, "
-                f"outside 0-{self.cfg.capacity_ul:g} µL",
+                f"refusing to move {steps * self.ul_per_step:+.1f} µL: the syringe would hold "
+                f"{new_fill:.1f} µL, outside 0-{self.cfg.capacity_ul:g} µL",
                 "the syringe fill (pump.start_fill_ul) and the stroke volume")
         speed = rate_ul_s / self.ul_per_step
         dev = self.cfg.device
         self._done.clear()
         self.link.sysex(self.NAME, fc.ACCELSTEPPER, fc.stepper_speed(dev, speed))
         t0 = self.clock.now()
-        self.link.sysex(self.NAME, fc.ACCELSTEPPER, fc.stepper_step(dev, steps))
+        self.link.sysex(self.NAME, fc.ACCELSTEPPER, fc.stepper_step(dev, steps) if target is None
+                        else fc.stepper_to(dev, target))
         self._move = Move(t0, steps, speed, self.ul_per_step)
         if steps == 0:
             self._done.set()
@@ -136,20 +145,56 @@ class SyringePump:
         margin = self.cfg.move_timeout_margin_s if timeout_s is None else timeout_s
         if not self._done.wait(margin):
             self._move = None
-            if not self.link.alive():
-                raise InstrumentError(self.NAME, "the serial link was lost during a move",
-                                      "the USB cable and the board's power")
-            raise InstrumentError(
-                self.NAME, f"no move-complete report {margin:g} s after the expected end",
-                "the stepper driver's power and that the firmware has AccelStepper enabled")
+            self.link.ensure(self.NAME, "during a move")
+            raise self._missing_report(move, margin)
         self.position += move.steps
         if self._reported is not None and self._reported != self.position:
             # the firmware's count is the truth for where the plunger is
             self.position = self._reported
         self._move = None
 
+    def _missing_report(self, move: Move, margin_s: float) -> InstrumentError:
+        """What the board says of a move whose completion report did not come: asked for its
+        position, so that the error tells a late report from a slow or a missing move."""
+        start, end = self.position, self.position + move.steps
+        self._reported = None
+        try:
+            self.link.sysex(self.NAME, fc.ACCELSTEPPER, fc.stepper_report_position(self.cfg.device))
+            self.link.sync()
+        except InstrumentError:
+            pass
+        seen = self._reported
+        what = (f"no move-complete report within {margin_s:g} s of the move's expected end "
+                f"({move.steps:+d} steps from position {start} in {move.duration_s:.2f} s); ")
+        if seen is None:
+            return InstrumentError(
+                self.NAME, what + "asked for its position, the board sent none",
+                "that the board runs firmware with AccelStepper (snapbench's does) and "
+                "pump.device")
+        if seen == end:
+            return InstrumentError(
+                self.NAME, what + f"the board reports position {seen}, the move's end: its "
+                "report came late", "the board's speed (an emulated or overloaded board runs "
+                "behind the clock) and pump.move_timeout_margin_s")
+        if seen == start:
+            return InstrumentError(
+                self.NAME, what + f"the board reports position {seen}: it has not moved",
+                "the stepper configuration (pump.device, pump.step_pin, pump.dir_pin) and "
+                "that the firmware has AccelStepper (snapbench's does)")
+        return InstrumentError(
+            self.NAME, what + f"the board reports position {seen} on the way from {start} to "
+            f"{end}: still moving, slower than asked", "whether something set an acceleration, "
+            "and the board's speed (an emulated or overloaded board runs behind the clock); "
+            "pump.move_timeout_margin_s")
+
     def move(self, volume_ul: float, rate_ul_s: float) -> Move:
         m = self.start(volume_ul, rate_ul_s)
+        self.wait()
+        return m
+
+    def move_to(self, dispensed_ul: float, rate_ul_s: float) -> Move:
+        """Move to an absolute position (:meth:`start_to`) and wait for it."""
+        m = self.start_to(dispensed_ul, rate_ul_s)
         self.wait()
         return m
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 
 from . import firmata_codec as fc
@@ -103,9 +104,7 @@ class Rig:
             peak = 0.0
             low_run = 0
             for t, v in zip(starts, vols):
-                if not self.link.alive():
-                    raise InstrumentError("pump", f"the serial link was lost during a stroke, "
-                                          f"at {v:.0f} µL", "the USB cable and the board's power")
+                self.link.ensure("pump", f"during a stroke, at {v:.0f} µL")
                 r = self.transducer.average(t, t + period, mains_reject=mains_reject)
                 s = StepSample(float(t), float(v), r.mean_kpa, r.std_kpa, r.count,
                                1 if move.steps > 0 else -1)
@@ -152,9 +151,7 @@ class Rig:
                 done = 0
                 while done < periods:
                     k = min(block_periods, periods - done)
-                    if not self.link.alive():
-                        raise InstrumentError("arduino", "the serial link was lost during the "
-                                              "loading", "the USB cable and the board's power")
+                    self.link.ensure("arduino", "during the loading")
                     t, p, s = self.transducer.read_means(
                         t0 + (done + k) * period_s - 0.5 * self.transducer.dt)
                     on_block(done, k, t0, t, p, s, count)
@@ -214,14 +211,12 @@ def connect(config: RigConfig, clock: Clock, *, serial_port: str, daqmx, sim=Non
     transducer = PressureTransducer(daqmx, config.transducer, clock)
     try:
         link = FirmataLink(serial_port, baud=config.arduino.baud,
-                           setup_wait_s=config.arduino.setup_wait_s)
+                           setup_wait_s=config.arduino.setup_wait_s,
+                           watchdog_s=config.arduino.watchdog_s)
     except BaseException:
         transducer.close()
         raise
     try:
-        # the board's greeting (protocol version, firmware name) is handled, or asked for,
-        # before anyone reads link.firmware
-        link.identify()
         pump = SyringePump(link, config.pump, clock)
         valve = ProportionalValve(config.valve, clock, link=link, daqmx=daqmx)
         keys = KeyContacts(link, config.keys, clock)
@@ -282,49 +277,78 @@ def open_rig(config: RigConfig, *, sim_options: dict | None = None,
         raise
 
 
-def _row(name: str, e: InstrumentError) -> tuple[str, bool, str]:
-    return (name, False, f"{e.what}; check {e.check}")
+class Row(NamedTuple):
+    """One instrument of `rig check`: its name, whether it answered as it should, what it
+    said, and whether it is a simulation (the built-in rig, or a simulated DAQ)."""
+
+    name: str
+    ok: bool
+    message: str
+    simulated: bool = False
 
 
-def check(config: RigConfig, *, sim_options: dict | None = None) -> list[tuple[str, bool, str]]:
-    """Open every instrument and read each once: (instrument, ok, message) rows, in the order
-    arduino, pump, transducer, valve, keys. Each is tried on its own, so one that is missing
-    does not hide the state of the others."""
+def _row(name: str, e: InstrumentError) -> Row:
+    return Row(name, False, f"{e.what}; check {e.check}")
+
+
+def _firmware_text(link: FirmataLink, cfg: RigConfig, simulated: bool) -> str:
+    major, minor = getattr(link.board, "firmware_version", None) or ("?", "?")
+    where = ("the simulated board" if simulated else
+             f"{link.port} at {cfg.arduino.baud} baud"
+             + (" (a pseudo-terminal, not a USB board)" if link.port.startswith("/dev/pts/")
+                else ""))
+    if link.watchdog_s:
+        guard = f"host-loss watchdog {link.watchdog_s:g} s"
+    elif link.has_watchdog:
+        guard = "host-loss watchdog off (arduino.watchdog_s = 0)"
+    else:
+        guard = ("no host-loss watchdog: flash snapbench's firmware (docs/instruments.md) so "
+                 "that a crashed computer leaves the pump still and the valve vented")
+    return f"firmware {link.firmware} {major}.{minor} on {where}, {guard}"
+
+
+def check(config: RigConfig, *, sim_options: dict | None = None) -> list[Row]:
+    """Open every instrument and read each once: one :class:`Row` each, in the order arduino,
+    pump, transducer, valve, keys. Each is tried on its own, so one that is missing does not
+    hide the state of the others."""
     try:
         cfg, clock, port, daqmx, sim = _transports(config, sim_options, 0.0)
     except InstrumentError as e:
         return [_row(e.instrument, e)]
-    rows: dict[str, tuple[str, bool, str]] = {}
+    simulated = set(config.simulated_instruments())
+    rows: dict[str, Row] = {}
     opened: list = []
     try:
         try:
             transducer = PressureTransducer(daqmx, cfg.transducer, clock)
             opened.append(transducer)
             r = transducer.read_now(0.1)
-            rows["transducer"] = ("transducer", True, f"{r.mean_kpa:+.3f} kPa ± {r.std_kpa:.3f} "
-                                  f"({r.count} samples on {cfg.transducer.channel})")
+            rows["transducer"] = Row("transducer", True, f"{r.mean_kpa:+.3f} kPa ± "
+                                     f"{r.std_kpa:.3f} ({r.count} samples on "
+                                     f"{cfg.transducer.channel})")
         except InstrumentError as e:
             rows["transducer"] = _row("transducer", e)
         try:
-            link = FirmataLink(port, baud=cfg.arduino.baud, setup_wait_s=cfg.arduino.setup_wait_s)
+            link = FirmataLink(port, baud=cfg.arduino.baud, setup_wait_s=cfg.arduino.setup_wait_s,
+                               watchdog_s=cfg.arduino.watchdog_s)
             opened.append(link)
-            link.identify()
         except InstrumentError as e:
             rows["arduino"] = _row("arduino", e)
             for name in ("pump", "valve", "keys"):
-                rows[name] = (name, False, "not checked: no link to the Arduino")
+                rows[name] = Row(name, False, "not checked: no link to the Arduino")
             link = None
         if link is not None:
             fw = link.firmware
-            rows["arduino"] = ("arduino", bool(fw), f"firmware {fw} on {link.port} at "
-                               f"{cfg.arduino.baud} baud" if fw else "no firmware report: "
-                               "flash ConfigurableFirmata and check arduino.baud")
+            rows["arduino"] = Row("arduino", bool(fw), _firmware_text(link, cfg, "arduino" in
+                                                                       simulated)
+                                  if fw else "no firmware report: flash snapbench's firmware "
+                                  "(docs/instruments.md) and check arduino.baud")
             try:
                 pump = SyringePump(link, cfg.pump, clock)
                 link.sysex("pump", fc.ACCELSTEPPER, fc.stepper_report_position(cfg.pump.device))
                 link.sync()
-                rows["pump"] = ("pump", True, f"AccelStepper device {cfg.pump.device}, "
-                                f"{pump.ul_per_step:.3f} µL/step, fill {pump.fill_ul:.0f} µL")
+                rows["pump"] = Row("pump", True, f"AccelStepper device {cfg.pump.device}, "
+                                   f"{pump.ul_per_step:.3f} µL/step, fill {pump.fill_ul:.0f} µL")
             except InstrumentError as e:
                 rows["pump"] = _row("pump", e)
             try:
@@ -334,17 +358,17 @@ def check(config: RigConfig, *, sim_options: dict | None = None) -> list[tuple[s
                 kpa = valve.actual_kpa()
                 reads = "" if kpa is None else f", reads {kpa:.1f} kPa"
                 ok = kpa is None or kpa <= cfg.valve.vent_limit_kpa
-                rows["valve"] = ("valve", ok, f"vented via {cfg.valve.output} (full scale "
-                                 f"{cfg.valve.full_scale_kpa:g} kPa{reads})" if ok else
-                                 f"told to vent but reads {kpa:.1f} kPa; check the valve's "
-                                 "power and exhaust")
+                rows["valve"] = Row("valve", ok, f"vented via {cfg.valve.output} (full scale "
+                                    f"{cfg.valve.full_scale_kpa:g} kPa{reads})" if ok else
+                                    f"told to vent but reads {kpa:.1f} kPa; check the valve's "
+                                    "power and exhaust")
             except InstrumentError as e:
                 rows["valve"] = _row("valve", e)
             try:
                 keys = KeyContacts(link, cfg.keys, clock)
                 pressed = keys.pressed()
-                rows["keys"] = ("keys", True, f"{len(pressed)} contacts, pressed: "
-                                f"{[k for k, v in pressed.items() if v] or 'none'}")
+                rows["keys"] = Row("keys", True, f"{len(pressed)} contacts, pressed: "
+                                   f"{[k for k, v in pressed.items() if v] or 'none'}")
             except InstrumentError as e:
                 rows["keys"] = _row("keys", e)
     finally:
@@ -353,4 +377,5 @@ def check(config: RigConfig, *, sim_options: dict | None = None) -> list[tuple[s
                 thing.close()
         if sim is not None:
             sim.close()
-    return [rows[n] for n in ("arduino", "pump", "transducer", "valve", "keys") if n in rows]
+    return [rows[n]._replace(simulated=n in simulated)
+            for n in ("arduino", "pump", "transducer", "valve", "keys") if n in rows]

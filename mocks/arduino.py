@@ -1,20 +1,27 @@
-"""A simulated Arduino that speaks Firmata (StandardFirmata subset + AccelStepperFirmata) on a pty.
+"""A simulated Arduino Uno running snapbench's sketch on ConfigurableFirmata 3.4.0, on a pty.
 
-The host opens the pty's slave end with pyserial, so the unmodified pyfirmata2 talks to it
-exactly as to a board on /dev/ttyACM0. The board:
+The host opens the pty's slave end with pyserial, so the unmodified pyfirmata2 (or firmata.js,
+or any Firmata client) talks to it exactly as to a board on /dev/ttyACM0. The board:
 
 * notices each client opening the port, and like an Arduino that the opening resets (DTR),
-  starts afresh, boots for ``BOOT_S`` and then sends its protocol version and firmware name;
-  it answers ``F9`` and ``F0 79 F7`` at any time; a client closing the port is noticed too,
-  so ``sim serve`` greets every client;
+  starts afresh, boots for ``BOOT_S`` and then greets: protocol version, firmware report, the
+  boot note; a client closing the port is noticed too, so ``sim serve`` greets every client;
 * parses the host's bytes with its own parser (:mod:`.firmware`, written from
-  FirmataParser.cpp and AccelStepperFirmata.cpp, not from the drivers' codec), ignoring
-  malformed frames as the firmware does;
-* keeps pin modes, honours REPORT_DIGITAL / REPORT_ANALOG and the sampling interval;
+  FirmataParser.cpp and AccelStepperFirmata.cpp, not from the drivers' codec);
+* answers what the sketch answers, byte for byte (tests/test_hil.py compares them with the
+  real firmware on an emulated Uno): versions, firmware, capability, analog mapping, pin
+  state, sampling interval and system-variable queries; keeps Firmata's pin modes and
+  states, honours REPORT_DIGITAL / REPORT_ANALOG (each sends the port or pin at once, then on
+  change or every sampling interval) and the sampling interval;
 * runs AccelStepper devices at constant speed in the rig's clock (virtual or real) and sends
   ``MOVE_COMPLETE`` with the sign-and-magnitude position when the move's duration has passed;
-* forwards PWM writes to the rig (the valve) and reports key contacts and analog inputs from
-  the rig.
+  a new config re-creates a device (position 0, 1 step/s until a speed is set);
+* has the sketch's host-loss watchdog, in wall time as the chip's millis() is;
+* forwards PWM and digital writes to the rig (the valve, a motorised stopcock) and reports key
+  contacts and analog inputs from the rig.
+
+Where it deliberately differs from the firmware (a stepper message too short, which the
+firmware decodes from stale bytes, is refused with a note), docs/instruments.md says so.
 
 All motion is evaluated lazily from the clock, so virtual time costs nothing while idle.
 """
@@ -34,24 +41,26 @@ from typing import Callable
 
 from . import firmware as fw
 
-FIRMWARE_NAME = "ConfigurableFirmata"
+FIRMWARE_NAME = "snapbench"  # the name snapbench's sketch reports
 
 
 @dataclass
 class StepperState:
     """One AccelStepper device: constant-speed moves (acceleration is accepted but ignored,
-    as the pump runs at constant flow)."""
+    as the pump runs at constant flow). A new device runs at 1 step/s, the firmware's
+    default maximum speed."""
 
     step_pin: int = 0
     dir_pin: int = 0
     half_step: bool = True
-    speed: float = 0.0  # steps/s
+    speed: float = 1.0  # steps/s
     acceleration: float = 0.0
     position: int = 0  # at t0
     target: int = 0
     t0: float = 0.0
     moving: bool = False
     enabled: bool = True
+    invert_dir: bool = False  # the config's pin-invert byte inverted the direction pin
 
     def position_at(self, t: float) -> int:
         if not self.moving or self.speed <= 0:
@@ -67,22 +76,33 @@ class StepperState:
         return self.t0 + abs(self.target - self.position) / self.speed
 
 
+def _reset_modes() -> dict[int, int]:
+    """The sketch's systemResetCallback: analog pins ANALOG, the other digital pins OUTPUT
+    (pins 0 and 1, the UART, keep mode 0)."""
+    return {pin: fw.ANALOG_MODE if pin in fw.UNO.analog else fw.OUTPUT
+            for pin in fw.UNO.digital}
+
+
 @dataclass
 class BoardState:
-    pin_modes: dict[int, int] = field(default_factory=dict)
+    pin_modes: dict[int, int] = field(default_factory=_reset_modes)
+    pin_states: dict[int, int] = field(default_factory=dict)  # Firmata's pinState
     digital_out: dict[int, int] = field(default_factory=dict)
     pwm: dict[int, float] = field(default_factory=dict)
     reported_ports: set[int] = field(default_factory=set)
-    reported_analog: set[int] = field(default_factory=set)
+    reported_analog: set[int] = field(default_factory=set)  # analog channels
     sampling_ms: int = 19
     steppers: dict[int, StepperState] = field(default_factory=dict)
+    watchdog_ms: int = 0  # armed timeout (0: off)
+    heard_at: float = 0.0  # wall time of the host's last byte
 
 
 class SimArduino:
     """The board. ``rig`` supplies the clock and physics hooks (see mocks.rig.SimRig).
 
     Hooks the rig may provide: ``on_pwm(pin, duty)``, ``on_stepper_move(device, stepper)``,
-    ``key_inputs(t) -> dict[pin, bool]``, ``analog_inputs(t) -> dict[pin, int]``, ``clock``.
+    ``on_digital(pin, level)``, ``key_inputs(t) -> dict[pin, bool]`` (the level on each input
+    pin something drives), ``analog_inputs(t) -> dict[channel, int]``, ``clock``.
     """
 
     BOOT_S = 0.05  # from the port opening (the reset) to the greeting, in real time
@@ -232,11 +252,14 @@ class SimArduino:
                     self._reset()
                 if not data:
                     break
+                self.state.heard_at = time.monotonic()
                 self._handle(data)
                 wait_s = 0.0
             if self._greet_at is not None and time.monotonic() >= self._greet_at:
                 self._greet_at = None
-                self.write(fw.version_report() + fw.firmware_report(FIRMWARE_NAME))
+                self.write(fw.version_report() + fw.firmware_report(FIRMWARE_NAME)
+                           + fw.string_data(fw.BOOT_NOTE))
+            self._watch()
             return True
 
     def _serve(self) -> None:
@@ -278,12 +301,14 @@ class SimArduino:
                 self.write(fw.analog_report(pin, int(values.get(pin, 0)) & 0x3FF))
         if not st.reported_ports:
             return
-        keys = self.rig.key_inputs(t) if hasattr(self.rig, "key_inputs") else {}
+        levels = self.rig.key_inputs(t) if hasattr(self.rig, "key_inputs") else {}
         for port in sorted(st.reported_ports):
             mask = 0
             for bit in range(8):
                 pin = port * 8 + bit
-                if st.pin_modes.get(pin) in (0, 11) and keys.get(pin, False):
+                mode = st.pin_modes.get(pin)
+                # a pin nothing drives reads high with its pull-up on, low without
+                if mode in (fw.INPUT, fw.PULLUP) and levels.get(pin, mode == fw.PULLUP):
                     mask |= 1 << bit
             if self._last_ports.get(port) != mask:
                 self._last_ports[port] = mask
@@ -296,6 +321,42 @@ class SimArduino:
             self.log.append(frame)
             self._dispatch(frame)
 
+    def _set_mode(self, pin: int, mode: int) -> None:
+        """Firmata.setPinMode and the features' handlePinMode, as the sketch has them."""
+        st = self.state
+        if pin >= fw.UNO.total_pins or st.pin_modes.get(pin) == fw.IGNORE:
+            return
+        was = st.pin_modes.get(pin)
+        st.pin_states[pin] = 0
+        st.pin_modes[pin] = mode
+        if pin in fw.UNO.analog:
+            channel = fw.UNO.analog[pin]
+            if mode == fw.ANALOG_MODE:
+                self._report_analog(channel, True)
+            else:
+                st.reported_analog.discard(channel)
+        if mode == fw.PULLUP and pin in fw.UNO.digital:
+            st.pin_states[pin] = 1
+        if (mode == fw.PWM and pin in fw.UNO.pwm) or (was == fw.PWM and mode != fw.PWM):
+            self._pwm(pin, 0)  # setupPwmPin writes 0; any other mode drives the pin low
+
+    def _pwm(self, pin: int, value: int) -> None:
+        duty = min(value, 255) / 255.0  # analogWrite's 8 bits
+        self.state.pwm[pin] = duty
+        if hasattr(self.rig, "on_pwm"):
+            self.rig.on_pwm(pin, duty)
+
+    def _report_analog(self, channel: int, on: bool) -> None:
+        st = self.state
+        if channel >= len(fw.UNO.analog):
+            return
+        if not on:
+            st.reported_analog.discard(channel)
+            return
+        st.reported_analog.add(channel)
+        values = self.rig.analog_inputs(self.clock.now()) if hasattr(self.rig, "analog_inputs") else {}
+        self.write(fw.analog_report(channel, int(values.get(channel, 0)) & 0x3FF))
+
     def _dispatch(self, f: fw.Frame) -> None:
         st = self.state
         k = f.kind
@@ -303,25 +364,28 @@ class SimArduino:
             self.write(fw.version_report())
         elif k == fw.SYSTEM_RESET:
             self._power_off()
-            self.state = BoardState()
+            self.state = BoardState(heard_at=st.heard_at)
+        elif k == fw.OVERFLOW:
+            self.write(fw.string_data(fw.OVERFLOW_NOTE))
         elif k == fw.SET_PIN_MODE:
-            pin, mode = f.data
-            st.pin_modes[pin] = mode
+            self._set_mode(*f.data)
+        elif k == fw.SET_DIGITAL_PIN_VALUE:
+            pin, level = f.data
+            if pin in fw.UNO.digital and st.pin_modes.get(pin) == fw.OUTPUT:
+                self._digital(pin, 1 if level else 0)
         elif k == fw.DIGITAL:
             mask = f.data[0]
             for bit in range(8):
                 pin, level = f.channel * 8 + bit, (mask >> bit) & 1
-                changed = st.digital_out.get(pin) != level
-                st.digital_out[pin] = level
-                if changed and st.pin_modes.get(pin) == 1 and hasattr(self.rig, "on_digital"):
-                    self.rig.on_digital(pin, level)
+                mode = st.pin_modes.get(pin)
+                if pin not in fw.UNO.digital or mode not in (fw.OUTPUT, fw.INPUT):
+                    continue
+                if mode == fw.OUTPUT:
+                    self._digital(pin, level)
+                else:
+                    st.pin_states[pin] = level  # an input written 1: the legacy pull-up
         elif k == fw.ANALOG:
-            pin, value = f.channel, f.data[0]
-            if st.pin_modes.get(pin) == 3:  # PWM: analogWrite clips to 8 bits
-                duty = min(value, 255) / 255.0
-                st.pwm[pin] = duty
-                if hasattr(self.rig, "on_pwm"):
-                    self.rig.on_pwm(pin, duty)
+            self._analog_write(f.channel, f.data[0])
         elif k == fw.REPORT_DIGITAL:
             if f.data[0]:
                 st.reported_ports.add(f.channel)
@@ -330,28 +394,101 @@ class SimArduino:
             else:
                 st.reported_ports.discard(f.channel)
         elif k == fw.REPORT_ANALOG:
-            (st.reported_analog.add if f.data[0] else st.reported_analog.discard)(f.channel)
+            self._report_analog(f.channel, f.data[0] == 1)
         elif k == fw.START_SYSEX:
-            self._sysex(f.channel, f.data)
+            self._sysex(f.channel, f.data, f.stale)
 
-    def _sysex(self, cmd: int, body: tuple[int, ...]) -> None:
+    def _digital(self, pin: int, level: int) -> None:
+        st = self.state
+        changed = st.digital_out.get(pin) != level
+        st.digital_out[pin] = level
+        st.pin_states[pin] = level
+        if changed and hasattr(self.rig, "on_digital"):
+            self.rig.on_digital(pin, level)
+
+    def _analog_write(self, pin: int, value: int) -> None:
+        """EXTENDED_ANALOG (an ANALOG message is repacked as one): PWM pins take it."""
+        if self.state.pin_modes.get(pin) == fw.PWM and pin in fw.UNO.pwm:
+            self._pwm(pin, value)
+
+    def _sysex(self, cmd: int, body: tuple[int, ...], stale: int = 0) -> None:
+        st = self.state
         if cmd == fw.REPORT_FIRMWARE:
             self.write(fw.firmware_report(FIRMWARE_NAME))
-        elif cmd == fw.SAMPLING_INTERVAL and len(body) >= 2:
-            self.state.sampling_ms = max(1, body[0] | body[1] << 7)
+        elif cmd == fw.CAPABILITY_QUERY:
+            self.write(fw.capability_response(fw.UNO, st.pin_modes))
+        elif cmd == fw.ANALOG_MAPPING_QUERY:
+            self.write(fw.analog_mapping_response(fw.UNO))
+        elif cmd == fw.PIN_STATE_QUERY:
+            if body and body[0] < fw.UNO.total_pins:
+                pin = body[0]
+                self.write(fw.pin_state_response(pin, st.pin_modes.get(pin, 0),
+                                                 st.pin_states.get(pin, 0)))
+        elif cmd == fw.SAMPLING_INTERVAL:
+            if len(body) > 1:
+                st.sampling_ms = max(1, body[0] | body[1] << 7)
+        elif cmd == fw.SAMPLING_INTERVAL_QUERY:
+            self.write(fw.sampling_interval_report(st.sampling_ms))
+        elif cmd == fw.EXTENDED_ANALOG:
+            if len(body) > 1:
+                value = body[1] | (body[2] << 7 if len(body) > 2 else 0) | (
+                    body[3] << 14 if len(body) > 3 else 0)
+                self._analog_write(body[0], value)
+        elif cmd == fw.SYSTEM_VARIABLE:
+            self._system_variable(body)
+        elif cmd == fw.WATCHDOG:
+            if len(body) >= 2:
+                st.watchdog_ms = body[0] | body[1] << 7
+                st.heard_at = time.monotonic()
         elif cmd == fw.ACCELSTEPPER:
-            note = self._stepper(body)
+            note = self._stepper(body, stale)
             if note:
                 self.ignored.append(note)
                 self.write(fw.string_data(note))
+        # any other sysex: the firmware's "Unhandled sysex" note is longer than sendStringf's
+        # 32-character limit on an AVR, so it sends nothing
 
-    def _stepper(self, b: tuple[int, ...]) -> str | None:
+    def _system_variable(self, b: tuple[int, ...]) -> None:
+        """FirmataExt's basic system variables: 0 (available: 1), 1 and 2 (buffer sizes)."""
+        if len(b) < 11:
+            return
+        write, data_type = b[0], b[1]
+        var = b[3] | b[4] << 7
+        pin = b[5]
+        known = {0: 1, 1: fw.MAX_DATA_BYTES, 2: fw.MAX_DATA_BYTES}
+        if var in known:
+            data_type, status, value = 1, 0, known[var]  # Int, NoError
+        else:
+            status, value = 4, b[6] | b[7] << 7 | b[8] << 14 | b[9] << 21 | b[10] << 28  # Unknown
+        value &= 0xFFFFFFFF
+        packed = [value >> (7 * i) & 0x7F for i in range(5)]
+        self.write(bytes([fw.START_SYSEX, fw.SYSTEM_VARIABLE, write, data_type, status,
+                          var & 0x7F, var >> 7 & 0x7F, pin, *packed, fw.END_SYSEX]))
+
+    def _watch(self) -> None:
+        """The sketch's HostWatchdog: armed and the host silent for longer than its timeout,
+        every stepper stops (each reports its position), every PWM output goes to 0, a note
+        says so, and it disarms."""
+        st = self.state
+        if not st.watchdog_ms or (time.monotonic() - st.heard_at) * 1000 <= st.watchdog_ms:
+            return
+        st.watchdog_ms = 0
+        for dev in range(fw.MAX_ACCELSTEPPERS):
+            self._stepper((fw.STEP_STOP, dev))
+        for pin, mode in st.pin_modes.items():
+            if mode == fw.PWM:
+                self._pwm(pin, 0)
+                st.pin_states[pin] = 0
+        self.write(fw.string_data(fw.WATCHDOG_NOTE))
+
+    def _stepper(self, b: tuple[int, ...], stale: int = 0) -> str | None:
         """AccelStepperFirmata::handleSysex; returns the note of a refused message."""
         if len(b) < 2:
             return "ACCELSTEPPER_DATA: message too short"
         sub, dev = b[0], b[1]
         argc = len(b)
-        steppers = self.state.steppers
+        st = self.state
+        steppers = st.steppers
         now = self.clock.now()
         if sub == fw.STEP_CONFIG:
             if dev >= fw.MAX_ACCELSTEPPERS or argc < 5:
@@ -363,9 +500,22 @@ class SimArduino:
             need = 5 + (wires >= 3) + (wires >= 4) + (iface & 0x01)
             if argc not in (need, need + 1):
                 return "ACCELSTEPPER_CONFIG: invalid length"
-            if dev in steppers:
-                return "ACCELSTEPPER_CONFIG: device already configured"
-            steppers[dev] = StepperState(step_pin=b[3], dir_pin=b[4], half_step=step_type == 1)
+            pins = [b[3], b[4], *b[5:need]]
+            if any(st.pin_modes.get(p) == fw.IGNORE for p in pins):
+                return None
+            # the pin-invert byte is read one past a message without it: the byte the
+            # previous message left in the buffer (the host pads its config with a 0)
+            invert = b[need] if argc > need else stale
+            for p in pins[:2 + (wires >= 3) + (wires >= 4)]:
+                st.pin_modes[p] = fw.STEPPER
+                st.pin_states[p] = 0
+            old = steppers.get(dev)
+            if old is not None and old.moving:
+                old.position = old.target = old.position_at(now)
+                old.moving = False
+            # a config always makes a new device: position 0, the default speed
+            steppers[dev] = StepperState(step_pin=b[3], dir_pin=b[4], half_step=step_type == 1,
+                                         invert_dir=bool(invert >> 1 & 1) and wires == 1)
             return None
         if sub in (fw.STEP_ZERO, fw.STEP_STOP, fw.STEP_REPORT):
             expected = 2
@@ -377,7 +527,7 @@ class SimArduino:
             expected = 6
         else:
             return None  # a subcommand this firmware does not have: ignored silently
-        if dev >= fw.MAX_ACCELSTEPPERS or argc != expected:
+        if dev >= fw.MAX_ACCELSTEPPERS or argc < expected:
             return ("ACCELSTEPPER_ENABLE: invalid message" if sub == fw.STEP_ENABLE
                     else "ACCELSTEPPER_DATA: invalid message")
         s = steppers.get(dev)
@@ -408,6 +558,9 @@ class SimArduino:
             s.position = s.position_at(now)
             s.t0 = now
             s.speed = abs(fw.decode_speed(b[2:6]))
+            if s.moving:  # the move goes on at the new speed: its end moves
+                token = (s.t0, s.target)
+                self._schedule(s.end_time(), lambda: self._complete(dev, token))
         elif sub == fw.STEP_ACCEL:
             s.acceleration = fw.decode_speed(b[2:6])
         elif sub == fw.STEP_ENABLE:

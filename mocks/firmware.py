@@ -9,21 +9,29 @@ out. Sources, as the firmware has them:
   byte included; the buffer holds ``MAX_DATA_BYTES`` (64) and drops the rest; a data byte with
   no command waiting is ignored; a command byte that is not known leaves a pending multi-byte
   command waiting; two-byte values arrive LSB first.
-* **AccelStepperFirmata.cpp** (``handleSysex``, the length-checked form): a message of the wrong
-  length, for a device above ``MAX_ACCELSTEPPERS`` or not configured, is ignored and answered
-  with a STRING_DATA note; step counts are sign and magnitude (``decode32BitSignedInteger``:
-  28 bits of magnitude, the sign in bit 3 of the fifth byte); speeds are the feature's custom
-  float, computed in single precision (``decodeCustomFloat``).
+* **AccelStepperFirmata.cpp** (``handleSysex``): step counts are sign and magnitude
+  (``decode32BitSignedInteger``: 28 bits of magnitude, the sign in bit 3 of the fifth byte);
+  speeds are the feature's custom float, computed in single precision (``decodeCustomFloat``);
+  the config handler reads the pin-invert byte one past a message that has none
+  (``Frame.stale``, the byte the previous message left there). Where the firmware decodes a
+  message that is too short from stale bytes, the simulated board refuses it with a
+  STRING_DATA note instead (docs/instruments.md, where the simulated board differs).
+* **ConfigurableFirmata 3.4.0** as an Uno runs it (:data:`UNO`): protocol 2.8, the pins'
+  capabilities in the order the sketch adds its features, the analog mapping.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 MAX_DATA_BYTES = 64  # FirmataConstants.h: the parser's buffer for one message
 MAX_ACCELSTEPPERS = 10  # AccelStepperFirmata.h
+PROTOCOL_VERSION = (2, 8)  # ConfigurableFirmata.h, FIRMATA_PROTOCOL_*_VERSION
+FIRMWARE_VERSION = (3, 4)  # FIRMATA_FIRMWARE_*_VERSION
+BOOT_NOTE = "Booting device. Stand by..."
+OVERFLOW_NOTE = "Discarding input message, out of buffer"
 
 # command bytes (Firmata protocol 2.x)
 DIGITAL = 0x90
@@ -40,10 +48,50 @@ END_SYSEX = 0xF7
 STRING_DATA = 0x71
 REPORT_FIRMWARE = 0x79
 SAMPLING_INTERVAL = 0x7A
+SAMPLING_INTERVAL_QUERY = 0x7C
+ANALOG_MAPPING_QUERY, ANALOG_MAPPING_RESPONSE = 0x69, 0x6A
+CAPABILITY_QUERY, CAPABILITY_RESPONSE = 0x6B, 0x6C
+PIN_STATE_QUERY, PIN_STATE_RESPONSE = 0x6D, 0x6E
+EXTENDED_ANALOG = 0x6F
+SYSTEM_VARIABLE = 0x66
+WATCHDOG = 0x01  # snapbench's sketch: its HostWatchdog feature
+WATCHDOG_NOTE = "watchdog: host silent: steppers stopped, PWM 0"
 ACCELSTEPPER = 0x62
 # AccelStepperFirmata subcommands
 STEP_CONFIG, STEP_ZERO, STEP_STEP, STEP_TO, STEP_ENABLE, STEP_STOP, STEP_REPORT = range(7)
 STEP_ACCEL, STEP_SPEED, STEP_DONE = 0x08, 0x09, 0x0A
+# pin modes (ConfigurableFirmata.h)
+INPUT, OUTPUT, ANALOG_MODE, PWM, STEPPER, PULLUP, IGNORE = 0x00, 0x01, 0x02, 0x03, 0x08, 0x0B, 0x7F
+OVERFLOW = -1  # Frame.kind of a sysex the parser gave up on (the board says so)
+
+
+@dataclass(frozen=True)
+class Board:
+    """A board's pins as Boards.h describes them (TOTAL_PINS, IS_PIN_DIGITAL, ...)."""
+
+    total_pins: int
+    digital: frozenset
+    analog: dict  # pin -> analog channel
+    pwm: frozenset
+
+    def capabilities(self, pin: int) -> list[int]:
+        """(mode, resolution) pairs of one pin, in the order snapbench's sketch adds its
+        features: DigitalInput, DigitalOutput, AnalogInput, AnalogOutput, Reporting,
+        AccelStepper, HostWatchdog (FirmataExt asks each in turn)."""
+        out = []
+        if pin in self.digital:
+            out += [INPUT, 1, PULLUP, 1, OUTPUT, 1]
+        if pin in self.analog:
+            out += [ANALOG_MODE, 10]
+        if pin in self.pwm:
+            out += [PWM, 8]
+        if pin in self.digital:
+            out += [STEPPER, 21]
+        return out
+
+
+UNO = Board(total_pins=20, digital=frozenset(range(2, 20)),
+            analog={14 + k: k for k in range(6)}, pwm=frozenset({3, 5, 6, 9, 10, 11}))
 
 
 @dataclass(frozen=True)
@@ -52,19 +100,23 @@ class Frame:
 
     ``kind``: the command (channel stripped); ``channel``: the pin or port of a channel
     command, the sysex command of START_SYSEX; ``data``: the decoded value(s) of a channel
-    command, the raw bytes of a sysex body.
+    command, the raw bytes of a sysex body; ``stale``: the byte of the parser's buffer just
+    past a sysex body, which a handler that reads one byte too many gets.
     """
 
     kind: int
     channel: int
     data: tuple[int, ...]
+    stale: int = field(default=0, compare=False)
 
 
 class Parser:
     """FirmataParser::parse, one byte at a time; ``feed`` returns the frames completed.
 
-    ``overflows`` counts sysex messages longer than the buffer (dropped: the firmware keeps
-    only their first 64 bytes and would act on a truncated message)."""
+    A sysex longer than the buffer ends the sysex at its 65th byte with an :data:`OVERFLOW`
+    frame (the firmware says "Discarding input message" and parses on from there);
+    ``overflows`` counts them. SYSTEM_RESET acts wherever it comes, inside a sysex too, and
+    clears the buffer."""
 
     def __init__(self) -> None:
         self.buffer = [0] * MAX_DATA_BYTES
@@ -84,12 +136,19 @@ class Parser:
         return out
 
     def _byte(self, b: int) -> Frame | None:
+        if b == SYSTEM_RESET:
+            self.in_sysex, self.nread, self.wait, self.execute = False, 0, 0, 0
+            self.buffer = [0] * MAX_DATA_BYTES
+            return Frame(SYSTEM_RESET, 0, ())
         if self.in_sysex:
             if b == END_SYSEX:
                 self.in_sysex = False
                 return self._sysex()
-            if self.nread < MAX_DATA_BYTES:
-                self.buffer[self.nread] = b
+            if self.nread == MAX_DATA_BYTES:
+                self.in_sysex, self.nread, self.wait = False, 0, 0
+                self.overflows += 1
+                return Frame(OVERFLOW, 0, ())
+            self.buffer[self.nread] = b
             self.nread += 1
             return None
         if self.wait > 0 and b < 0x80:
@@ -116,17 +175,15 @@ class Parser:
             self.wait, self.execute = 1, command
         elif command == START_SYSEX:
             self.in_sysex, self.nread = True, 0
-        elif command in (SYSTEM_RESET, REPORT_VERSION):
+        elif command == REPORT_VERSION:
             return Frame(command, 0, ())
         return None
 
     def _sysex(self) -> Frame | None:
         if self.nread == 0:
-            return None  # F0 F7: the firmware would act on a stale buffer; nothing sane to do
-        if self.nread > MAX_DATA_BYTES:
-            self.overflows += 1
-            return None
-        return Frame(START_SYSEX, self.buffer[0], tuple(self.buffer[1:self.nread]))
+            return None  # F0 F7: processSysexMessage returns at once
+        stale = self.buffer[self.nread] if self.nread < MAX_DATA_BYTES else 0
+        return Frame(START_SYSEX, self.buffer[0], tuple(self.buffer[1:self.nread]), stale)
 
 
 # --- what the firmware decodes ---------------------------------------------------------------
@@ -157,12 +214,43 @@ def _pairs(text: str) -> list[int]:
     return out
 
 
-def version_report(major: int = 2, minor: int = 7) -> bytes:
+def version_report(major: int = PROTOCOL_VERSION[0], minor: int = PROTOCOL_VERSION[1]) -> bytes:
     return bytes([REPORT_VERSION, major, minor])
 
 
-def firmware_report(name: str, major: int = 3, minor: int = 2) -> bytes:
+def firmware_report(name: str, major: int = FIRMWARE_VERSION[0],
+                    minor: int = FIRMWARE_VERSION[1]) -> bytes:
     return bytes([START_SYSEX, REPORT_FIRMWARE, major, minor, *_pairs(name), END_SYSEX])
+
+
+def capability_response(board: Board, modes: dict[int, int]) -> bytes:
+    """FirmataExt's CAPABILITY_RESPONSE: each pin's capabilities then 127 (a pin in IGNORE
+    mode lists none)."""
+    out = [START_SYSEX, CAPABILITY_RESPONSE]
+    for pin in range(board.total_pins):
+        if modes.get(pin) != IGNORE:
+            out += board.capabilities(pin)
+        out.append(127)
+    return bytes(out + [END_SYSEX])
+
+
+def analog_mapping_response(board: Board) -> bytes:
+    return bytes([START_SYSEX, ANALOG_MAPPING_RESPONSE,
+                  *(board.analog.get(pin, 127) for pin in range(board.total_pins)), END_SYSEX])
+
+
+def pin_state_response(pin: int, mode: int, state: int) -> bytes:
+    """FirmataExt's PIN_STATE_RESPONSE: the state in 7-bit groups, as many as it needs."""
+    out = [START_SYSEX, PIN_STATE_RESPONSE, pin, mode, state & 0x7F]
+    if state & 0xFF80:
+        out.append(state >> 7 & 0x7F)
+    if state & 0xC000:
+        out.append(state >> 14 & 0x7F)
+    return bytes(out + [END_SYSEX])
+
+
+def sampling_interval_report(ms: int) -> bytes:
+    return bytes([START_SYSEX, SAMPLING_INTERVAL, ms & 0x7F, ms >> 7 & 0x7F, END_SYSEX])
 
 
 def string_data(text: str) -> bytes:

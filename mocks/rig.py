@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..errors import InputError, read_number
 from ..instruments.clock import RealClock, VirtualClock
 from ..instruments.config import RigConfig, builtin_sim
 
@@ -76,11 +77,15 @@ def parse_faults(specs) -> Faults:
                                f"one of {known} (e.g. leak=0.05, disconnect@300s)")
         name, value, unit, when, tunit = m.groups()
         t_field, v_field, v_unit, _ = FAULTS[name]
+        tunit = tunit or ""
+        if tunit not in _TIME_UNITS:
+            raise PhysicsError(f"bad --sim-fault {spec!r}: time units are s, min or h")
         try:
-            t = float(when) * _TIME_UNITS[tunit] if when is not None else 0.0
-            v = float(value) if value is not None else None
-        except (KeyError, ValueError):
-            raise PhysicsError(f"bad --sim-fault {spec!r}: time units are s, min or h") from None
+            t = (read_number(when, f"bad --sim-fault {spec!r}") * _TIME_UNITS[tunit]
+                 if when is not None else 0.0)
+            v = read_number(value, f"bad --sim-fault {spec!r}") if value is not None else None
+        except InputError as e:
+            raise PhysicsError(str(e)) from None
         if not (t == t and 0 <= t < 1e9) or (v is not None and not (v == v and abs(v) < 1e9)):
             raise PhysicsError(f"bad --sim-fault {spec!r}: the time must be >= 0 s and the "
                                "value a finite number")
@@ -139,9 +144,15 @@ def parse_actuator_spec(spec: str) -> dict:
             raise PhysicsError(
                 f"bad actuator spec item {tok!r}: expected key=value with a unit, keys "
                 f"{', '.join(keys)} (e.g. \"pmax=13.29kPa pmin=4.28kPa\")")
-        key, val, unit = m.group(1).lower(), float(m.group(2)), m.group(3).lower()
+        key, unit = m.group(1).lower(), m.group(3).lower()
+        try:
+            val = read_number(m.group(2), f"actuator spec item {tok!r}", example="pmax=13.29kPa")
+        except InputError as e:
+            raise PhysicsError(str(e)) from None
         if unit not in units:
             raise PhysicsError(f"bad unit {m.group(3)!r} in {tok!r}: use kPa, Pa, bar, uL or mL")
+        if key == "folds" and not (val == int(val) and 0 <= val <= 16):
+            raise PhysicsError(f"actuator spec item {tok!r}: folds is a whole number 0-16")
         out[keys[key]] = int(val) if key == "folds" else val * units[unit]
     if "p_max" not in out or "p_min" not in out:
         raise PhysicsError(f"actuator spec {spec!r} needs at least pmax= and pmin=")
@@ -260,6 +271,8 @@ class SimRig:
             return
         with self._lock:
             raw = StepperState(**vars(s))
+            if raw.invert_dir:  # the plunger runs against the firmware's count
+                raw.position, raw.target = -raw.position, -raw.target
             now = self.clock.now()
             # a move counts from its start; a completion from its scheduled end (the board
             # may act on it a little later in the clock); a stop from now
@@ -340,9 +353,12 @@ class SimRig:
         return {v.feedback_pin: int(round(min(max(frac, 0.0), 1.0) * 1023))}
 
     def key_inputs(self, t: float) -> dict[int, bool]:
+        """The level on each key pin: a closed contact pulls it to 5 V, or to GND when the
+        keys are wired against the board's pull-ups (``keys.pullup``)."""
         self._advance_line(t)
         pins = self.config.keys.pins
-        return {pins[name]: on for name, on in self._contacts.items() if name in pins}
+        up = self.config.keys.pullup
+        return {pins[name]: on != up for name, on in self._contacts.items() if name in pins}
 
     def _check_disconnect(self, t: float) -> None:
         if self.faults.disconnect_at is not None and t >= self.faults.disconnect_at:

@@ -12,6 +12,8 @@ prints an InputError as one line and exits with status 2: never a traceback, nev
 
 from __future__ import annotations
 
+import math
+
 import functools
 import os
 import pickle
@@ -34,6 +36,21 @@ class InputError(ValueError):
 
     def __init__(self, message: str) -> None:
         super().__init__(one_line(message))
+
+
+def read_number(text, what: str, *, example: str = "") -> float:
+    """The finite number ``text`` spells (a value from outside: an option, a spec, a file).
+
+    InputError naming ``what`` otherwise: a string ``float`` refuses ("40e", "0.001.001",
+    "-"), NaN and infinities ("1e999" included)."""
+    try:
+        value = float(str(text).strip())
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise InputError(f"{what}: {str(text)!r} is not a finite number"
+                         + (f" (e.g. {example})" if example else ""))
+    return value
 
 
 def one_line(text: str, limit: int = 400) -> str:

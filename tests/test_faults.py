@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import crash
 import numpy as np
 import pytest
 
@@ -141,15 +142,23 @@ def _sigint_as_at_a_terminal():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-@pytest.mark.parametrize("delay", [0.4, 0.9, 1.4, 2.5])
-def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
-    """Ctrl-C while importing, connecting, preparing or measuring: one line, no traceback,
-    and whatever run file exists is readable."""
+@pytest.mark.parametrize("moment", [("s", 0.4), ("s", 0.9), ("rows", 200),
+                                    ("rows", crash.ROWS_PRECONDITION + 200)])
+def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, moment):
+    """Ctrl-C while importing, connecting, preconditioning or measuring (the last two found
+    by the rows in the file: a whole simulated run takes about 2 s here): one line, no
+    traceback, and whatever run file exists is readable."""
     out = tmp_path / "r.h5"
     proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             stdin=subprocess.DEVNULL, preexec_fn=_sigint_as_at_a_terminal)
-    time.sleep(delay)
+    kind, n = moment
+    if kind == "s":
+        time.sleep(n)
+    else:
+        while proc.poll() is None and (not out.exists() or crash._state(out)[0] < n):
+            time.sleep(0.005)
+    assert proc.poll() is None, "the run ended before the Ctrl-C"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert "Traceback" not in err and "Exception ignored" not in err, err

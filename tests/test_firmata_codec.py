@@ -51,8 +51,8 @@ def test_custom_float_known_encoding():
 
 
 def test_stepper_message_bodies():
-    assert fc.stepper_config(0, 2, 3) == [0x00, 0, 0b0010010, 2, 3]
-    assert fc.stepper_config(1, 2, 3, half_step=False, enable_pin=8) == [0x00, 1, 0b0010001, 2, 3, 8]
+    assert fc.stepper_config(0, 2, 3) == [0x00, 0, 0b0010010, 2, 3, 0]  # the invert byte: none
+    assert fc.stepper_config(1, 2, 3, half_step=False, enable_pin=8) == [0x00, 1, 0b0010001, 2, 3, 8, 0]
     assert fc.stepper_step(0, -960) == [0x02, 0, 64, 7, 0, 0, 8]
     assert fc.stepper_to(2, 300) == [0x03, 2, 44, 2, 0, 0, 0]
     assert fc.stepper_speed(0, 24.0) == [0x09, 0, 24, 0, 0, 44]

@@ -36,11 +36,17 @@ def test_stray_and_unknown_bytes_are_ignored_as_the_parser_does():
 
 
 def test_sysex_buffer_has_the_firmware_limit():
+    """FirmataParser: a sysex gives up at its 65th byte (the firmware says "Discarding input
+    message") and what follows is parsed as plain bytes; 64 bytes still fit."""
     p = fw.Parser()
+    got = []
     for _ in range(1000):  # 1 MB with no F7 keeps 64 bytes, not a megabyte
-        p.feed(bytes([0xF0]) + bytes(1000))
+        got += p.feed(bytes([0xF0]) + bytes(1000))
     assert len(p.buffer) == fw.MAX_DATA_BYTES
-    assert p.feed(bytes([0xF7])) == [] and p.overflows == 1
+    assert [f.kind for f in got] == [fw.OVERFLOW] * 1000 and p.overflows == 1000
+    assert p.feed(bytes([0xF7])) == []
+    full = p.feed(bytes([0xF0, 0x62]) + bytes(range(1, 64)) + bytes([0xF7]))
+    assert full == [fw.Frame(fw.START_SYSEX, 0x62, tuple(range(1, 64)), 0)]
     ok = p.feed(fc.sysex(fc.ACCELSTEPPER, fc.stepper_report_position(0)))
     assert ok == [fw.Frame(fw.START_SYSEX, 0x62, (0x06, 0))]
 

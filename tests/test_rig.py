@@ -28,8 +28,8 @@ def prime(rig, fill_ul=2000.0):
 
 def test_board_identifies_itself_through_pyfirmata2():
     with rig_with() as rig:
-        assert rig.link.firmware == "ConfigurableFirmata"
-        assert rig.link.board.firmata_version == (2, 7)
+        assert rig.link.firmware == "snapbench"
+        assert rig.link.board.firmata_version == (2, 8)
 
 
 def test_pump_moves_an_exact_number_of_steps():
@@ -262,15 +262,21 @@ def test_bad_rig_config_errors_name_key_value_and_form(tmp_path):
     from snapbench.instruments.config import ConfigError, load
 
     f = tmp_path / "rig.toml"
-    f.write_text('[pump]\nstep_pin = -1\n')
+    port = '[arduino]\nport = "/dev/ttyACM0"\n'
+    f.write_text(port + '[pump]\nstep_pin = -1\n')
     with pytest.raises(ConfigError, match=r"pump.step_pin = -1: expected an integer pin number"):
         load(f)
-    f.write_text('[transducer]\nmains_hz = 55\n')
+    f.write_text(port + '[transducer]\nmains_hz = 55\n')
     with pytest.raises(ConfigError, match=r"transducer.mains_hz = 55: expected 50 or 60"):
         load(f)
-    f.write_text('[valve]\nbogus = 1\n')
+    f.write_text(port + '[valve]\nbogus = 1\n')
     with pytest.raises(ConfigError, match=r"valve.bogus"):
         load(f)
+    # a file that names no port is refused: the default would be a simulation
+    for text in ("", '[pump]\nstep_pin = 2\n', '[arduino]\nbaud = 57600\n'):
+        f.write_text(text)
+        with pytest.raises(ConfigError, match=r"no \[arduino\] port"):
+            load(f)
     f.write_text('not toml [')
     with pytest.raises(ConfigError, match="not valid TOML"):
         load(f)

@@ -16,12 +16,14 @@ def test_rig_check_sim_reports_every_instrument():
     assert p.returncode == 0, p.stderr
     names = [line.split()[0] for line in p.stdout.splitlines()]
     assert names == ["arduino", "pump", "transducer", "valve", "keys"]
-    assert all(" OK " in line for line in p.stdout.splitlines())
+    # the built-in rig is all simulation: every row says SIM, and no pty is shown as a port
+    assert all(line.split()[1] == "SIM" for line in p.stdout.splitlines())
+    assert "/dev/pts" not in p.stdout
 
 
 def test_rig_check_bad_config_exit_2(tmp_path):
     f = tmp_path / "rig.toml"
-    f.write_text("[arduino]\nbaud = 12345\n")
+    f.write_text('[arduino]\nport = "/dev/ttyACM0"\nbaud = 12345\n')
     p = subprocess.run([sys.executable, "-m", "snapbench.cli", "rig", "check", "--rig", str(f)],
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "arduino.baud = 12345" in p.stderr
@@ -60,7 +62,7 @@ def test_sim_serve_speaks_firmata_to_every_client_in_turn():
 
             board.add_cmd_handler(fc.ACCELSTEPPER, on_stepper)
             board.samplingOn(5)
-            assert board.firmware == "ConfigurableFirmata", f"client {client + 1}"
+            assert board.firmware == "snapbench", f"client {client + 1}"
             board.send_sysex(fc.ACCELSTEPPER, fc.stepper_config(0, 2, 3))
             board.send_sysex(fc.ACCELSTEPPER, fc.stepper_speed(0, 100.0))
             t0 = time.monotonic()
@@ -96,7 +98,10 @@ def test_the_documented_rig_config_passes_rig_check_against_sim_serve(tmp_path):
                             str(rig)], capture_output=True, text=True, timeout=120)
         assert p.returncode == 0, p.stdout + p.stderr
         rows = [line.split()[:2] for line in p.stdout.splitlines()]
-        assert rows == [[n, "OK"] for n in ("arduino", "pump", "transducer", "valve", "keys")]
+        # the DAQ behind the socket is a simulation, and the row says so; the board on the pty
+        # cannot be told from hardware by its bytes (that is the point of `sim serve`)
+        assert rows == [["arduino", "OK"], ["pump", "OK"], ["transducer", "SIM"],
+                        ["valve", "OK"], ["keys", "OK"]]
     finally:
         proc.terminate()
         assert proc.wait(10) == 0

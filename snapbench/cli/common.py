@@ -9,6 +9,7 @@ import os
 import click
 
 from .. import __version__
+from ..errors import InputError, read_number
 
 EXIT_NO_SOLUTION = 1
 EXIT_BAD_INPUT = 2
@@ -53,13 +54,12 @@ def quantity(text: str, name: str, units: dict, default: str, example: str) -> f
 
     m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*([^\s0-9.+-]*)\s*", text or "")
     unit = (m.group(2) if m else "").lower() or default
-    try:
-        value = float(m.group(1)) * units[unit] if m else None
-    except (ValueError, KeyError):
-        value = None
-    if value is None or value != value:
+    if not m or unit not in units:
         raise BadInput(f"{name} {text!r}: give a value such as {example}")
-    return value
+    try:
+        return read_number(m.group(1), f"{name} {text!r}", example=example) * units[unit]
+    except InputError as e:
+        raise BadInput(str(e)) from None
 
 
 def pressure_kpa(text: str, name: str, *, positive: bool = False) -> float:
@@ -138,12 +138,9 @@ def parse_list(text: str, name: str, unit_hint: str) -> tuple[float, ...]:
     out = []
     for x in items:
         try:
-            v = float(x)
-        except ValueError:
-            raise BadInput(f"{name} {text!r}: {x!r} is not a number (e.g. {unit_hint})") from None
-        if v != v or v in (float("inf"), float("-inf")):
-            raise BadInput(f"{name} {text!r}: {x!r} is not a finite number")
-        out.append(v)
+            out.append(read_number(x, f"{name} {text!r}", example=unit_hint))
+        except InputError as e:
+            raise BadInput(str(e)) from None
     return tuple(out)
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from ..errors import InputError, read_number
 from .common import EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm, pressure_kpa
 
 STEPS = 6
@@ -18,8 +19,8 @@ STEPS = 6
 def _percent(text: str, name: str) -> float:
     t = (text or "").strip()
     try:
-        v = float(t[:-1]) / 100 if t.endswith("%") else float(t)
-    except ValueError:
+        v = read_number(t[:-1], name) / 100 if t.endswith("%") else read_number(t, name)
+    except InputError:
         v = float("nan")
     if not 0 <= v < 1:
         raise BadInput(f"{name} {text!r}: give a share such as 5% or 0.05")

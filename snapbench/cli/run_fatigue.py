@@ -6,6 +6,7 @@ import re
 
 import click
 
+from ..errors import InputError, read_number
 from .common import SHOW, shown_plainly, BadInput, num as f, parse_list, run, show_files
 from .running import execute, run_options
 
@@ -20,7 +21,10 @@ def parse_duration(text: str, option: str) -> float:
     m = re.fullmatch(r"\s*([0-9.]+(?:[eE][-+]?[0-9]+)?)\s*(s|min|h)?\s*", str(text))
     if not m:
         raise BadInput(f"{option} {text!r}: expected a duration such as 1h, 90min or 30s")
-    v = float(m.group(1)) * _UNITS[m.group(2) or ""]
+    try:
+        v = read_number(m.group(1), f"{option} {text!r}", example="1h") * _UNITS[m.group(2) or ""]
+    except InputError as e:
+        raise BadInput(str(e)) from None
     if not v < 1e8:
         raise BadInput(f"{option} {text!r}: too long")
     return v

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import click
 
+from ..errors import InputError, read_number
 from .common import shown_plainly, EXIT_NO_SOLUTION, SHOW, BadInput, run, show_files
 from .running import execute, run_options
 
@@ -29,7 +30,11 @@ def parse_piano(spec: str) -> dict[str, tuple[float, float]]:
         if not m:
             raise BadInput(f"--sim-piano item {tok!r}: expected NOTE=PMAX/PMIN in kPa, e.g. "
                            "G4=9.0/3.6")
-        pmax, pmin = float(m.group(2)), float(m.group(3))
+        try:
+            pmax, pmin = (read_number(m.group(k), f"--sim-piano item {tok!r}", example="G4=9.0/3.6")
+                          for k in (2, 3))
+        except InputError as e:
+            raise BadInput(str(e)) from None
         if not pmax > pmin:
             raise BadInput(f"--sim-piano {tok!r}: p_max must exceed p_min")
         out[m.group(1)] = (pmax, pmin)
