@@ -24,6 +24,10 @@ PRESSURE_UNITS = {"kpa": 1.0, "pa": 1e-3, "mpa": 1e3, "bar": 100.0, "mbar": 0.1,
 VOLUME_UNITS = {"ul": 1.0, "µl": 1.0, "mm3": 1.0, "ml": 1000.0, "cm3": 1000.0, "l": 1e6, "m3": 1e9,
                 "nl": 1e-3}
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0}
+# what the paper's rig can record: the transducer's span (15.2 Pa per count of a 16-bit ±10 V
+# card, about ±498 kPa) and the 50 mL syringe; a CSV value beyond them is a wrong unit or junk
+RIG_MAX_KPA = 500.0
+RIG_MAX_UL = 50_000.0
 
 
 def _column(name: str) -> tuple[str | None, str | None]:
@@ -88,11 +92,34 @@ def read_csv(path: str | Path) -> dict:
                 vals.append(np.nan)
         out[q] = np.asarray(vals) * scale
     ok = np.isfinite(out["volume"]) & np.isfinite(out["pressure"])
+    if "time" in out:
+        ok &= np.isfinite(out["time"])
     if ok.sum() < 5:
         raise ImportError_(f"{path}: only {int(ok.sum())} rows with numeric volume and pressure")
-    rec = {"volume_ul": out["volume"], "p_kpa": out["pressure"]}
+    line_no = np.flatnonzero(ok) + 2  # the file's line of each kept row (after the header)
+    for q, limit, what in (("pressure", RIG_MAX_KPA, "kPa, beyond the transducer's span "
+                            f"(±{RIG_MAX_KPA:g} kPa)"),
+                           ("volume", RIG_MAX_UL, f"µL, beyond the {RIG_MAX_UL / 1000:g} mL "
+                            "syringe")):
+        bad = np.flatnonzero(np.abs(out[q][ok]) > limit)
+        if bad.size:
+            raise ImportError_(f"{path}: line {line_no[bad[0]]}: {q} {out[q][ok][bad[0]]:.6g} "
+                               f"{what}: not a record of this rig; check the column's unit")
     if "time" in out:
-        rec["t_s"] = out["time"]
+        t = out["time"][ok]
+        back = np.flatnonzero(np.diff(t) <= 0)
+        if back.size:
+            raise ImportError_(f"{path}: line {line_no[back[0] + 1]}: time {t[back[0] + 1]:.6g} s "
+                               f"does not follow {t[back[0]]:.6g} s: the time column must increase")
+    rec = {"volume_ul": out["volume"][ok], "p_kpa": out["pressure"][ok]}
+    if "time" in out:
+        rec["t_s"] = out["time"][ok]
+    dropped = int(ok.size - ok.sum())
+    if dropped:
+        first = int(np.flatnonzero(~ok)[0]) + 2
+        rec["note"] = (f"{path}: {dropped} of {ok.size} rows dropped (an empty, text, NaN or "
+                       f"infinite cell; the first on line {first})")
+    rec["dropped_rows"] = dropped
     return rec
 
 

@@ -64,6 +64,10 @@ SEAL_DTYPE_V2 = np.dtype([("t_s", "f8"), ("wall_s", "f8"), ("samples", "i8"), ("
 STATUSES = ("running", "complete", "aborted", "crashed", "resumed")
 FINISHED = ("complete", "resumed")
 CHUNK = 1024
+# the oldest format that keeps SWMR: HDF5 1.10 and later read it (Debian's h5dump, MATLAB,
+# HDFView, an older h5py); "latest" would take the newest encodings of whichever HDF5 the
+# installed h5py wheel bundles (2.0 writes datatype messages that 1.10 cannot read)
+LIBVER = ("v110", "latest")
 READ_TIMEOUT_S = 8.0  # plus one second per 50 MB: the limit on opening and reading a run file
 MAX_ATTEMPTS = 100
 
@@ -215,7 +219,7 @@ class RunWriter:
                  notes: str = "", extra_attrs: dict | None = None) -> None:
         """Create a new run file (attempt 0)."""
         self.path = Path(path)
-        f = h5py.File(self.path, "w", libver="latest", locking=False)
+        f = h5py.File(self.path, "w", libver=LIBVER, locking=False)
         try:
             self._create(f, protocol, parameters, rig, calibration, actuator, notes,
                          extra_attrs)
@@ -257,7 +261,7 @@ class RunWriter:
         self = cls.__new__(cls)
         self.path = path
         try:
-            f = h5py.File(path, "a", libver="latest", locking=False)
+            f = h5py.File(path, "a", libver=LIBVER, locking=False)
         except OSError as e:
             raise RunFileError(f"{path}: cannot be opened for writing ({one_line(str(e), 160)})"
                                ) from None
@@ -353,10 +357,16 @@ class RunWriter:
         self._flushed_at = time.monotonic()
 
     def event(self, t_s: float, kind: str, **data) -> None:
+        """Log one event. ``kind``: at most 16 ASCII characters (ValueError otherwise: a
+        protocol's kinds are its own names, not data). ``data``: a JSON object; one longer than
+        512 bytes is stored as ``{"truncated": its first 400 bytes as text}``."""
+        tag = kind.encode("ascii")
+        if not 0 < len(tag) <= 16:
+            raise ValueError(f"event kind {kind!r}: 1 to 16 ASCII characters")
         payload = json.dumps(data, default=str).encode()
         if len(payload) > 512:
             payload = json.dumps({"truncated": payload[:400].decode(errors="ignore")}).encode()
-        row = np.array([(t_s, kind.encode()[:16], payload, self.attempt)], EVENT_DTYPE)
+        row = np.array([(t_s, tag, payload, self.attempt)], EVENT_DTYPE)
         self._write(self._events, self.n_events, row)
         self._digest.add_events(row)
         self.n_events += 1
@@ -669,7 +679,7 @@ def _read_v1(f: h5py.File):
 
 def write_analysis(path: str | Path, result: dict) -> None:
     """Store analysis results in a closed run file (the writer must be done)."""
-    with h5py.File(path, "a", libver="latest", locking=False) as f:
+    with h5py.File(path, "a", libver=LIBVER, locking=False) as f:
         g = f.require_group("analysis")
         g.attrs["result"] = json.dumps(result)
         g.attrs["software"] = f"snapbench {__version__}"
@@ -677,6 +687,68 @@ def write_analysis(path: str | Path, result: dict) -> None:
 
 
 # --- recovery and resume -----------------------------------------------------------------------
+
+
+def _lookup3(data: bytes) -> int:
+    """Bob Jenkins' lookup3 ``hashlittle`` with initval 0: HDF5's metadata checksum."""
+    m = 0xFFFFFFFF
+
+    def rot(x: int, k: int) -> int:
+        return ((x << k) | (x >> (32 - k))) & m
+
+    def word(i: int) -> int:
+        return int.from_bytes(data[i:i + 4].ljust(4, b"\0"), "little")
+
+    n = len(data)
+    a = b = c = (0xDEADBEEF + n) & m
+    i = 0
+    while n > 12:
+        a, b, c = (a + word(i)) & m, (b + word(i + 4)) & m, (c + word(i + 8)) & m
+        a = (a - c) & m; a ^= rot(c, 4); c = (c + b) & m  # noqa: E702 - lookup3's mix()
+        b = (b - a) & m; b ^= rot(a, 6); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 8); b = (b + a) & m  # noqa: E702
+        a = (a - c) & m; a ^= rot(c, 16); c = (c + b) & m  # noqa: E702
+        b = (b - a) & m; b ^= rot(a, 19); a = (a + c) & m  # noqa: E702
+        c = (c - b) & m; c ^= rot(b, 4); b = (b + a) & m  # noqa: E702
+        n -= 12
+        i += 12
+    if n == 0:
+        return c
+    tail = data[i:i + n].ljust(12, b"\0")
+    a = (a + int.from_bytes(tail[0:4], "little")) & m
+    b = (b + int.from_bytes(tail[4:8], "little")) & m
+    c = (c + int.from_bytes(tail[8:12], "little")) & m
+    for x, y, k in (("c", "b", 14), ("a", "c", 11), ("b", "a", 25), ("c", "b", 16),
+                    ("a", "c", 4), ("b", "a", 14), ("c", "b", 24)):  # lookup3's final()
+        v = {"a": a, "b": b, "c": c}
+        v[x] = ((v[x] ^ v[y]) - rot(v[y], k)) & m
+        a, b, c = v["a"], v["b"], v["c"]
+    return c
+
+
+def clear_writer_flags(path: str | Path) -> bool:
+    """Clear the superblock's file-consistency flags that a SWMR writer killed mid-run leaves
+    set (what HDF5's ``h5clear -s`` does), so that a reader that does not open files as a SWMR
+    reader (h5dump, MATLAB, HDFView) opens the file; nothing else in it changes. Superblock
+    versions 2 and 3 only (the ones with flags and a checksum); True if it changed anything."""
+    with open(path, "r+b") as fh:
+        head = bytearray(fh.read(12))
+        if len(head) < 12 or head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] not in (2, 3):
+            return False
+        size = head[9]  # size of offsets: the superblock holds four addresses
+        fh.seek(0)
+        block = bytearray(fh.read(12 + 4 * size + 4))
+        if len(block) != 12 + 4 * size + 4 or block[11] == 0:
+            return False
+        body = block[:-4]
+        if _lookup3(bytes(body)) != int.from_bytes(block[-4:], "little"):
+            return False  # not a superblock we understand: leave it as it is
+        body[11] = 0
+        fh.seek(0)
+        fh.write(bytes(body) + _lookup3(bytes(body)).to_bytes(4, "little"))
+        fh.flush()
+        os.fsync(fh.fileno())
+    return True
 
 
 def _backup_name(path: Path) -> Path:
@@ -726,6 +798,7 @@ def rebase(path: str | Path) -> Run:
     if run.status == "running":
         backup = _backup_name(path)
         _atomic_copy(path, backup)
+        clear_writer_flags(backup)
     samples = np.array(run.raw_samples, SAMPLE_DTYPE, copy=True)
     cycles = np.array(run.raw_cycles, CYCLE_DTYPE, copy=True)
     logged = int(cycles["cycle"][-1]) + 1 if cycles.size else 0
@@ -740,7 +813,7 @@ def rebase(path: str | Path) -> Run:
     events = np.concatenate([events, np.array([(t_last, b"recovery", json.dumps(note).encode(),
                                                 attempt)], EVENT_DTYPE)])
     tmp = path.with_name(path.stem + ".rebasing.h5")
-    with h5py.File(tmp, "w", libver="latest", locking=False) as f:
+    with h5py.File(tmp, "w", libver=LIBVER, locking=False) as f:
         for k, v in run.attrs.items():
             if k != "rebased_for_attempt":
                 f.attrs[k] = v
@@ -771,6 +844,53 @@ def _seal_rows(run: Run) -> np.ndarray:
         out[k] = (s["t_s"], s["wall_s"], ns, ne, nc, d.hexdigest().encode(),
                   json.dumps(s["state"]).encode())
     return out
+
+
+def rewrite(path: str | Path) -> Path:
+    """Rewrite a closed run file in place in the format every HDF5 reader opens
+    (:data:`LIBVER`: HDF5 1.10 and later), for files that an earlier snapbench wrote with the
+    newest encodings of its HDF5. Every attribute, dataset and row is copied as stored (the
+    seals' digests still verify); the original is kept beside it as ``RUN.orig.h5``
+    (``-2``, ``-3``, ...; never overwritten). Returns that copy's path."""
+    path = Path(path)
+    run = read(path)  # a damaged or foreign file is refused here, one line
+    if run.status == "running":
+        raise RunFileError(f"{path}: still running or crashed: its resume (`snapbench run "
+                           f"{run.attrs.get('protocol', 'pv')} --resume`) rewrites it")
+    if LockFile(path).held_by_live_process():
+        raise RunFileError(f"{path}: another snapbench process is writing it")
+    tmp = path.with_name(path.stem + ".rewriting.h5")
+    with _open_for_reading(str(path)) as src, h5py.File(tmp, "w", libver=LIBVER,
+                                                        locking=False) as dst:
+        for k, v in src.attrs.items():
+            dst.attrs[k] = v
+
+        def copy(name, obj):
+            if isinstance(obj, h5py.Group):
+                g = dst.require_group(name)
+                for k, v in obj.attrs.items():
+                    g.attrs[k] = v
+            elif obj.shape == ():
+                dst.create_dataset(name, data=obj[()], dtype=obj.dtype)
+            else:
+                dst.create_dataset(name, data=obj[:], dtype=obj.dtype, maxshape=obj.maxshape,
+                                   chunks=obj.chunks)
+
+        src.visititems(copy)
+        _fsync_file(dst)
+    k, keep = 1, None
+    while keep is None or keep.exists():
+        keep = path.with_name(path.stem + (".orig.h5" if k == 1 else f".orig-{k}.h5"))
+        k += 1
+    os.replace(path, keep)
+    os.replace(tmp, path)
+    _fsync_dir(path)
+    again = read(path)
+    if (again.trust != run.trust or again.raw_samples.tobytes() != run.raw_samples.tobytes()
+            or again.raw_events.tobytes() != run.raw_events.tobytes()):
+        os.replace(keep, path)  # never leave a copy that reads differently
+        raise RunFileError(f"{path}: the rewritten file did not read back the same; left as it was")
+    return keep
 
 
 def recover(path: str | Path) -> Path:

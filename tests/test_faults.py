@@ -93,7 +93,7 @@ def test_a_small_leak_is_reported(tmp_path):
 
 def test_faults_in_the_rig_config_are_rehearsed_too(tmp_path):
     rig = tmp_path / "rig.toml"
-    rig.write_text('name = "rehearsal"\n[sim]\nfaults = ["burst=10kPa"]\n')
+    rig.write_text('name = "rehearsal"\n[arduino]\nport = "sim"\n[sim]\nfaults = ["burst=10kPa"]\n')
     p = run("run", "pv", "--rig", str(rig), "--out", str(tmp_path / "r.h5"), "--yes")
     assert p.returncode == 1 and "fault: actuator" in p.stderr
 

@@ -8,6 +8,7 @@ import sys
 import time
 
 import numpy as np
+import crash
 import pytest
 
 from snapbench.instruments.config import builtin_sim
@@ -136,19 +137,23 @@ def test_bad_run_inputs_exit_2(tmp_path, args, needle):
     assert p.returncode == 2 and needle in p.stderr and "Traceback" not in p.stderr
 
 
+SLOW = ["--rate", "16", "--cycles", "8"]  # about 4x the wall time of a default cycle
+
+
+def _measured_rows(out) -> int:
+    """Measurement rows so far, from the row count a SWMR reader sees (cheap enough to poll
+    every few ms: a whole simulated run takes seconds here)."""
+    return max(0, crash._state(out)[0] - crash.ROWS_PRECONDITION)
+
+
 def _run_until_measuring(out):
-    proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes"],
+    proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes", *SLOW],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:
-        if out.exists():
-            try:
-                m = runfile.read(out).measurement()
-            except (runfile.RunFileError, OSError, KeyError):
-                m = None
-            if m is not None and m["t_s"].size > 100:
-                return proc
-        time.sleep(0.05)
+    while time.monotonic() < deadline and proc.poll() is None:
+        if out.exists() and _measured_rows(out) > 100:
+            return proc
+        time.sleep(0.005)
     proc.kill()
     pytest.fail("the run did not reach its measurement")
 
@@ -175,10 +180,9 @@ def test_second_ctrl_c_aborts_safely(tmp_path):
     # send both interrupts well inside one cycle, so the first cannot reach its checkpoint
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        n = runfile.read(out).measurement()["t_s"].size
-        if 50 < n % 768 < 300:
+        if 50 < _measured_rows(out) % 768 < 300:
             break
-        time.sleep(0.01)
+        time.sleep(0.002)
     proc.send_signal(signal.SIGINT)
     # the second goes as soon as the run says it handled the first (reading stderr, not the
     # run file, whose polling can lag by seconds on a loaded machine)

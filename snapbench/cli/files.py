@@ -33,6 +33,8 @@ def import_cmd(path, out, overwrite):
         write_analysis(out, res)
     except (ImportError_, AnalysisError, RunFileError) as e:
         raise BadInput(str(e)) from None
+    if rec.get("note"):
+        click.echo(f"note: {rec['note']}", err=True)
     click.echo(f"imported {len(rec['volume_ul'])} samples from {path} into {out}")
     print_analysis(res, False, out)
 
@@ -65,14 +67,17 @@ def analyze_cmd(paths, events, salvage, as_json):
         return
     results = []
     for path, run in zip(paths, runs):
+        _say_if_unfinished(path, run)
         try:
             rec = (load_record(path, salvage=salvage) if run is None
                    else record_of_run(run, path, salvage=salvage))
             if rec.get("note"):
                 click.echo(f"note: {rec['note']}", err=True)
-            results.append(analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
-                                   allvd=rec.get("allvd"), allie=rec.get("allie"),
-                                   y=rec.get("y")))
+            res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
+                          allvd=rec.get("allvd"), allie=rec.get("allie"), y=rec.get("y"))
+            if "dropped_rows" in rec:
+                res["dropped_rows"] = rec["dropped_rows"]
+            results.append(res)
         except (ImportError_, AnalysisError, RunFileError) as e:
             raise BadInput(str(e)) from None
     if len(results) == 1:
@@ -94,6 +99,20 @@ def analyze_cmd(paths, events, salvage, as_json):
 
 
 
+def _say_if_unfinished(path: str, run) -> None:
+    """A run that has not finished is analysed as far as it goes, and said to be unfinished
+    (on stderr: --json output stays one object)."""
+    if run is None or run.finished:
+        return
+    from ..protocols.runfile import LockFile
+
+    why = {"running": ("still being written" if LockFile(path).held_by_live_process()
+                       else "its writer stopped without closing it (a crash): resume it"),
+           "aborted": "it was stopped before its end", "crashed": "it crashed"}
+    click.echo(f"note: {path} is unfinished ({run.status}: {why.get(run.status, run.status)}); "
+               "the analysis covers what it holds so far", err=True)
+
+
 def _run_of(path: str):
     """A run file (.h5), read once; None for other files (their readers take the path)."""
     from ..protocols.runfile import RunFileError, read
@@ -111,6 +130,7 @@ def _analyze_protocol(path: str, run, salvage: bool, as_json: bool) -> None:
     from ..protocols import registry
 
     kind = run.attrs.get("protocol")
+    _say_if_unfinished(path, run)
     try:
         proto = registry.get(kind)
         if run.damage and not salvage:
