@@ -18,9 +18,11 @@ def _plt():
     return plt
 
 
-def _save(fig, path: str) -> None:
+def _save(fig, path: str):
+    """Save and close ``fig``; returns it (its layout can still be asked for, as the tests do)."""
     fig.savefig(path, dpi=150)
     _plt().close(fig)
+    return fig
 
 
 def _curves(ax, m: dict, mask, label: str | None, color) -> None:
@@ -63,7 +65,7 @@ def threshold_points(analysis: dict) -> list[tuple[str, float, float]]:
     return out
 
 
-def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str = "") -> None:
+def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str = ""):
     """PV curve (Fig. 2A style): every step, the cycle average, the thresholds marked."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
@@ -81,10 +83,10 @@ def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> None:
+def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     """Fig. S6: A the PV curves at each flow rate (duration in the legend); B the isobaric
     and isochoric thresholds against rate with their spread, inflation on the left axis and
     deflation on the right, the noise level as a band, and the fitted slopes."""
@@ -132,10 +134,10 @@ def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> No
     h1, l1 = b.get_legend_handles_labels()
     h2, l2 = b2.get_legend_handles_labels()
     b.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def load_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> None:
+def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     """Fig. S7: A the PV curves under each load; B p_max and p_min against F_y, measured
     (markers, spread as bars) and the first-order model of S5.3 from the unloaded curve
     (dashed), with both slopes in the legend."""
@@ -167,10 +169,10 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str) -> Non
     b.set_ylabel("threshold (kPa)")
     b.set_title("B  isobaric thresholds against load")
     b.legend(fontsize=7)
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
+def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str):
     """Fig. 2B: (i) p_max and p_min after N loading cycles, each on its own scale with its
     N = 0 value dashed; (ii) the PV curves of the first and the last characterisation."""
     plt = _plt()
@@ -206,14 +208,42 @@ def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str) -> None:
     a2.set_ylabel("pressure p (kPa)")
     a2.set_title("PV curves, first and last characterisation", fontsize=9)
     a2.legend(fontsize=8)
-    _save(fig, path)
+    return _save(fig, path)
 
 
-def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str) -> None:
+def _rows(boxes, gap_px: float) -> list[int]:
+    """A row for each label (0 the lowest), so that labels in one row keep ``gap_px`` apart:
+    ``boxes`` (x0, x1) in display pixels, any order; each goes to the lowest row it fits."""
+    ends: list[float] = []
+    rows = [0] * len(boxes)
+    for i in sorted(range(len(boxes)), key=lambda k: boxes[k][0]):
+        x0, x1 = boxes[i]
+        for r, end in enumerate(ends):
+            if x0 >= end + gap_px:
+                break
+        else:
+            r = len(ends)
+            ends.append(-np.inf)
+        ends[r] = x1
+        rows[i] = r
+    return rows
+
+
+def _spread(centres, size: float) -> list[float]:
+    """``centres`` moved apart, as little as needed, so that neighbours are ``size`` apart."""
+    order = sorted(range(len(centres)), key=lambda k: centres[k])
+    out = list(centres)
+    for a, b in zip(order, order[1:]):
+        out[b] = max(out[b], out[a] + size)
+    return out
+
+
+def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str):
     """Fig. 4F: the supply pressure against time, each actuator's thresholds as lines, every
-    snap marked where its key closed (▲) or opened (▽), the notes played above."""
+    snap marked where its key closed (▲) or opened (▽), the notes played above (in as many
+    rows as it takes for no two to touch)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(12, 4.4), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(12, 4.8), constrained_layout=True)
     t = np.asarray(t_s, float)
     t0 = t[0] if t.size else 0.0
     ax.plot(t - t0, p_kpa, color="k", lw=0.8, label="supply pressure")
@@ -224,28 +254,45 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str) -> Non
     for n in names:
         ax.axhline(th[n]["p_max_kpa"], color=color[n], ls="--", lw=0.8)
         ax.axhline(th[n]["p_min_kpa"], color=color[n], ls=":", lw=0.8)
-        ax.text(1.002, th[n]["p_max_kpa"], f"{n} ▲", color=color[n], fontsize=7,
-                transform=ax.get_yaxis_transform(), va="center")
     top = max([th[n]["p_max_kpa"] for n in names] + [float(np.max(p_kpa)) if t.size else 1.0])
+    presses = [k for k in keys if k["edge"] == "press"]
     for k in keys:
         x = k["t_s"] - t0
         c = color.get(k["note"], "tab:gray")
         if k["edge"] == "press":
             ax.plot(x, top * 1.04, "^", color=c, ms=5)
-            ax.text(x, top * 1.08, k["note"], color=c, fontsize=6, ha="center", rotation=90)
         else:
             ax.plot(x, top * 1.0, "v", color=c, ms=3, alpha=0.6)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("supply pressure (kPa)")
     ok = "all correct" if analysis.get("correct") else (
         f"wrong from note {analysis.get('first_wrong_note', 0) + 1}")
     ax.set_title(f"{len(analysis.get('played', []))} of {len(analysis.get('intended', []))} "
-                 f"notes played, {ok}; step {analysis.get('step_s')} s", fontsize=9)
-    ax.set_ylim(-1, top * 1.18)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("supply pressure (kPa)")
-    _save(fig, path)
+                 f"notes played, {ok}; step {analysis.get('step_s')} s", fontsize=10)
+    labels = [ax.text(k["t_s"] - t0, 0, k["note"], color=color.get(k["note"], "tab:gray"),
+                      fontsize=8, ha="center", va="bottom") for k in presses]
+    right = [ax.text(1.005, th[n]["p_max_kpa"], f"{n} ▲", color=color[n], fontsize=8,
+                     transform=ax.get_yaxis_transform(), va="center") for n in names]
+    ax.set_ylim(-1, top * 1.1)
+    fig.draw_without_rendering()  # the layout, so that the labels can be measured
+    renderer = fig.canvas.get_renderer()
+    boxes = [lab.get_window_extent(renderer) for lab in labels]
+    rows = _rows([(b.x0, b.x1) for b in boxes], gap_px=2.0)
+    row_px = max([b.height for b in boxes] + [1.0]) * 1.15
+    px_per_kpa = ax.bbox.height / (top * 1.1 + 1)
+    n_rows = max(rows, default=-1) + 1
+    ax.set_ylim(-1, top * 1.08 + (n_rows * row_px + 4) / px_per_kpa)
+    px_per_kpa = ax.bbox.height / (ax.get_ylim()[1] + 1)
+    for lab, r in zip(labels, rows):
+        lab.set_y(top * 1.07 + r * row_px / px_per_kpa)
+    if right:  # the threshold names on the right, moved apart where lines are close
+        h = max(lab.get_window_extent(renderer).height for lab in right) * 1.1 / px_per_kpa
+        for lab, y in zip(right, _spread([th[n]["p_max_kpa"] for n in names], h)):
+            lab.set_y(y)
+    return _save(fig, path)
 
 
-def pv_family_figure(curves: list[tuple], path: str, title: str = "") -> None:
+def pv_family_figure(curves: list[tuple], path: str, title: str = ""):
     """Fig. 4E: the measured PV curves of several actuators on one axis, each in its colour
     with its thresholds marked. ``curves``: (name, volume_ul, p_kpa, analysis) each."""
     plt = _plt()
@@ -259,4 +306,4 @@ def pv_family_figure(curves: list[tuple], path: str, title: str = "") -> None:
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title or "measured PV curves (▲ p_max, ▼ p_min)")
     ax.legend(fontsize=8, ncol=2)
-    _save(fig, path)
+    return _save(fig, path)

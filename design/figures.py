@@ -15,7 +15,65 @@ def _plt():
 
     return plt
 
-def plot_s24(cells: list[dict], path: str | Path) -> None:
+_OFFSETS = [(5, 4, "left"), (5, -12, "left"), (-5, 4, "right"), (-5, -12, "right"),
+            (0, 9, "center"), (0, -17, "center"), (9, -4, "left"), (-9, -4, "right")]
+
+
+def _overlaps(a, b, slack: float = 0.5) -> bool:
+    return (min(a.x1, b.x1) - max(a.x0, b.x0) > slack
+            and min(a.y1, b.y1) - max(a.y0, b.y0) > slack)
+
+
+def _label_marks(fig, ax, marks, clabels) -> None:
+    """Name each mark beside it where the name touches no other text and stays inside the
+    axes: ``marks`` (label, x, y, color), the most important first; ``clabels``: the contour
+    labels, which give way (one a name cannot avoid is removed, and so is one drawn over
+    another)."""
+    fig.draw_without_rendering()
+    renderer = fig.canvas.get_renderer()
+    kept, placed = [], []
+    for t in clabels:
+        box = t.get_window_extent(renderer)
+        if any(_overlaps(box, k) for _, k in kept):
+            t.set_visible(False)  # (the contour set draws its labels itself: hide, not remove)
+        else:
+            kept.append((t, box))
+    inside = ax.get_window_extent(renderer)
+    for label, x, y, color in marks:
+        best = None
+        for scale in (1, 2, 3):
+            for dx, dy, ha in _OFFSETS:
+                a = ax.annotate(label, (x, y), xytext=(dx * scale, dy * scale),
+                                textcoords="offset points", fontsize=8, color=color, ha=ha)
+                box = a.get_window_extent(renderer)
+                clash = [t for t, k in kept if _overlaps(box, k)]
+                fits = (box.x0 >= inside.x0 and box.x1 <= inside.x1 and box.y0 >= inside.y0
+                        and box.y1 <= inside.y1 and not any(_overlaps(box, p) for p in placed))
+                if fits and not clash:
+                    if best is not None:
+                        best[0].remove()
+                    best = (a, box, [])
+                    break
+                if fits and (best is None or len(clash) < len(best[2])):
+                    if best is not None:
+                        best[0].remove()
+                    best = (a, box, clash)
+                else:
+                    a.remove()
+            if best is not None and not best[2]:
+                break
+        if best is None:  # nowhere inside: the first place, outside the axes if need be
+            a = ax.annotate(label, (x, y), xytext=_OFFSETS[0][:2], textcoords="offset points",
+                            fontsize=8, color=color)
+            best = (a, a.get_window_extent(renderer), [])
+        a, box, clash = best
+        for t in clash:  # a contour label gives way to a design's name
+            t.set_visible(False)
+        kept = [(t, k) for t, k in kept if t not in clash]
+        placed.append(box)
+
+
+def plot_s24(cells: list[dict], path: str | Path):
     """Three panels like Fig. S24: alpha, log10 mu and log10 eta over (n, h). PNG or SVG."""
     plt = _plt()
     import numpy as np
@@ -51,10 +109,11 @@ def plot_s24(cells: list[dict], path: str | Path) -> None:
                     ax.plot(n, h, marker="D", color="white", markersize=4)
     fig.savefig(path, dpi=130)
     plt.close(fig)
+    return fig
 
 
 def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), markers=(),
-               reference=(), ro_mm: float | None = None, g_kpa: float | None = None) -> None:
+               reference=(), ro_mm: float | None = None, g_kpa: float | None = None):
     """The selection chart in the style of Fig. 3B / S17-S20: contours of each quantity over
     (theta_s, t_s/r_o), the region's boundary, the bistable part hatched (p_min < 0), on the
     p_min chart the part whose p_min state is folded through itself, the study's points, and
@@ -67,21 +126,31 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
     from .chart import QUANTITIES
 
     quantities = [q for q in quantities if q in chart.quantities]
+    reach = "p_max" in chart.quantities and "p_min" in chart.quantities
     n = len(quantities)
     ncol = min(n, 3)
     nrow = -(-n // ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.6 * ncol, 4.8 * nrow),
-                             constrained_layout=True, squeeze=False)
+    # the achievable (p_max, p_min) range gets a panel of its own beside the first row (as an
+    # inset it covered part of a chart)
+    widths = [1.0] * ncol + ([0.62] if reach else [])
+    fig, axes = plt.subplots(nrow, len(widths), figsize=(4.9 * sum(widths), 4.6 * nrow),
+                             constrained_layout=True, squeeze=False,
+                             gridspec_kw={"width_ratios": widths})
+    reach_ax = axes[0, -1] if reach else None
+    for ax in axes[1:, -1] if reach else ():
+        ax.set_visible(False)
+    axes = axes[:, :ncol] if reach else axes
     for ax in axes.ravel()[n:]:
         ax.set_visible(False)
     lo, span = chart.lo, chart.span
+    labelled = []
     for ax, name in zip(axes.ravel(), quantities):
         T, S, Z = chart.field(name)
         finite = Z[np.isfinite(Z)]
         levels = np.linspace(finite.min(), finite.max(), 12) if finite.size else 10
         cf = ax.contourf(T, S, Z, levels=levels, cmap="viridis")
         cs = ax.contour(T, S, Z, levels=levels[::2], colors="k", linewidths=0.6)
-        ax.clabel(cs, fmt="%.3g", fontsize=7)
+        ax.clabel(cs, fmt="%.3g", fontsize=8)
         fig.colorbar(cf, ax=ax, label=QUANTITIES[name][1])
         pmin = chart.field("p_min")[2] if "p_min" in chart.quantities else None
         if pmin is not None and np.nanmin(pmin) < 0:
@@ -93,39 +162,40 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
             F = chart.field("fold")[2]
             if np.nanmax(F) >= 0.5:
                 ax.contour(T, S, F, levels=[0.5], colors="m", linewidths=1.2, linestyles=":")
-                ax.text(0.02, 0.02, "dotted magenta: p_min state folded through itself",
-                        transform=ax.transAxes, fontsize=6, color="m")
+                ax.plot([], [], "m:", lw=1.2, label="p_min state folded through itself")
+                ax.legend(loc="lower left", fontsize=8, framealpha=0.85)
         for b in chart.boundary:
             ax.plot(lo[0] + b[:, 0] * span[0], lo[1] + b[:, 1] * span[1], "r-", lw=1.5)
         pts = np.array([[p["theta_deg"], p["ts_over_ro"]] for p in chart.points])
         ax.plot(pts[:, 0], pts[:, 1], ".", ms=2, color="0.3")
+        named = []
         for marks, style, color in ((reference, "s", "0.55"), (markers, "o", "r")):
             for label, t, s in marks:
                 ax.plot(t, s, style, mfc="w", mec=color, ms=7)
-                ax.annotate(label, (t, s), xytext=(4, 4), textcoords="offset points",
-                            fontsize=8, color=color)
+                named.append((label, t, s, color))
+        labelled.append((ax, named[::-1], cs.labelTexts))  # the built design named first
         ax.set_xlabel(r"$\theta_s$ (deg)")
         ax.set_ylabel(r"$t_s/r_o$")
         ax.set_xlim(lo[0], lo[0] + span[0])
         ax.set_ylim(lo[1], lo[1] + span[1])
         ax.set_title(QUANTITIES[name][1])
-    # inset: every (p_max, p_min) the region reaches, as in Fig. 4D
-    if "p_max" in chart.quantities and "p_min" in chart.quantities:
-        ax = axes.ravel()[0].inset_axes([0.62, 0.62, 0.36, 0.36])
+    if reach_ax is not None:  # every (p_max, p_min) the region reaches, as in Fig. 4D
         a = chart.field("p_max", 81)[2].ravel()
         b = chart.field("p_min", 81)[2].ravel()
         ok = np.isfinite(a) & np.isfinite(b)
         scale, unit = (g_kpa, "kPa") if g_kpa else (1.0, "/G")
-        ax.plot(a[ok] * scale, b[ok] * scale, ".", ms=1, color="C1")
-        ax.set_xlabel(f"p_max {unit}", fontsize=6)
-        ax.set_ylabel(f"p_min {unit}", fontsize=6)
-        ax.tick_params(labelsize=5)
-        ax.set_title("achievable", fontsize=6)
+        reach_ax.plot(a[ok] * scale, b[ok] * scale, ".", ms=1, color="C1")
+        reach_ax.set_xlabel(f"p_max {unit}")
+        reach_ax.set_ylabel(f"p_min {unit}")
+        reach_ax.set_title("achievable")
+    for ax, named, clabels in labelled:
+        _label_marks(fig, ax, named, clabels)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+    return fig
 
 
-def plot_shapes(model, curve, path: str | Path) -> None:
+def plot_shapes(model, curve, path: str | Path):
     """The deformed cross-section at the states that make the cycle (PNG or SVG by the suffix):
     on inflation at p_max, just after the isochoric snap and at the end; on deflation at p_min,
     just after the snap back and at the end (without a snap: a quarter, half and three quarters
@@ -215,10 +285,11 @@ def plot_shapes(model, curve, path: str | Path) -> None:
                  "cross-sections (cavity surface in red)", fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+    return fig
 
 
 def plot_preisach(chart, actuators, g_kpa: float, path: str | Path, *, candidates=None,
-                  s_max=(), s_min=()) -> None:
+                  s_max=(), s_min=()):
     """Fig. 4D: designed thresholds in the Preisach plane (p_max across, p_min up, kPa) over
     the region conical shells of the chart reach at shear modulus ``g_kpa``, and the part of it
     the S8 constraints allow (``candidates``: :func:`demonstrator.allowed`'s arrays).
@@ -252,9 +323,10 @@ def plot_preisach(chart, actuators, g_kpa: float, path: str | Path, *, candidate
     ax.legend(fontsize=7, loc="upper left", markerscale=3)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+    return fig
 
 
-def plot_yield(results: dict, path: str | Path) -> None:
+def plot_yield(results: dict, path: str | Path):
     """The yield of each placement with its 95 % interval, and the neighbouring thresholds
     that most often ended too close in the builds that failed. ``results``: placement name ->
     :meth:`closedloop.YieldResult.as_dict`."""
@@ -288,3 +360,4 @@ def plot_yield(results: dict, path: str | Path) -> None:
     b.set_title("where the failed builds went wrong", fontsize=9)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+    return fig

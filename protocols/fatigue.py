@@ -273,10 +273,10 @@ def analyze_fatigue(run) -> dict:
     }
 
 
-def _figure(run, analysis: dict, path: str) -> None:
+def _figure(run, analysis: dict, path: str):
     from ..analysis.figures import fatigue_figure
 
-    fatigue_figure(run.measurement(), _params(run).cycles, analysis, path)
+    return fatigue_figure(run.measurement(), _params(run).cycles, analysis, path)
 
 
 PROTOCOL = Protocol(

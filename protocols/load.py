@@ -117,10 +117,10 @@ def _apex(run) -> dict | None:
     return apex if isinstance(apex, dict) else None
 
 
-def _figure(run, analysis: dict, path: str) -> None:
+def _figure(run, analysis: dict, path: str):
     from ..analysis.figures import load_figure
 
-    load_figure(run.measurement(), _labels(run), analysis, path)
+    return load_figure(run.measurement(), _labels(run), analysis, path)
 
 
 PROTOCOL = Protocol(

@@ -122,12 +122,12 @@ def analyze_piano(run) -> dict:
     }
 
 
-def _figure(run, analysis: dict, path: str) -> None:
+def _figure(run, analysis: dict, path: str):
     from ..analysis.figures import piano_figure
 
     s = run.samples
     m = (s["phase"] == 2) & (s["superseded"] == 0)
-    piano_figure(s["t_s"][m], s["p_kpa"][m], key_events(run), analysis, path)
+    return piano_figure(s["t_s"][m], s["p_kpa"][m], key_events(run), analysis, path)
 
 
 PROTOCOL = Protocol(

@@ -263,11 +263,11 @@ def analyze_pv(run) -> dict:
     return res
 
 
-def _figure(run, analysis: dict, path: str) -> None:
+def _figure(run, analysis: dict, path: str):
     from ..analysis.figures import pv_figure
 
     m = run.measurement()
-    pv_figure(m["volume_ul"], m["p_kpa"], m["direction"], analysis, path,
+    return pv_figure(m["volume_ul"], m["p_kpa"], m["direction"], analysis, path,
               title=f"PV characterisation ({len(analysis.get('cycles', []))} cycles)")
 
 

@@ -69,11 +69,11 @@ def analyze_sweep(run) -> dict:
             "slope_p_min_kpa_per_ul_s": slopes["p_min"]}
 
 
-def _figure(run, analysis: dict, path: str) -> None:
+def _figure(run, analysis: dict, path: str):
     from ..analysis.figures import sweep_figure
 
     m = run.measurement()
-    sweep_figure(m, segment_labels(run), analysis, path)
+    return sweep_figure(m, segment_labels(run), analysis, path)
 
 
 PROTOCOL = Protocol(

@@ -175,3 +175,90 @@ def test_command_help_is_whole_sentences():
         listing = out.split("Commands:")[1] if "Commands:" in out else ""
         for line in listing.splitlines():
             assert not line.rstrip().endswith(("Fig.", "S3.", "(S6.1, Fig.", "...")), line
+
+
+def _every_command(group, path=()):
+    import click
+
+    yield path, group
+    if isinstance(group, click.Group):
+        for name, cmd in group.commands.items():
+            yield from _every_command(cmd, (*path, name))
+
+
+ISSUE_REF = r"(?<![\w&/])#\d+|\bissue \d+"
+
+
+def test_no_help_and_no_message_names_a_project_issue():
+    """Issue numbers mean nothing to a user: none in any command's --help (every group and
+    command, walked from the root), nor in any message the CLI or the library can print (the
+    strings of every raise and every echo, read from the source)."""
+    import ast
+    import re
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from snapbench.cli import cli
+
+    runner = CliRunner()
+    helps = 0
+    for path, _ in _every_command(cli):
+        out = runner.invoke(cli, [*path, "--help"]).output
+        assert not re.search(ISSUE_REF, out), (path, re.search(ISSUE_REF, out))
+        helps += 1
+    assert helps >= 25  # every group and command there is
+    root = Path(__file__).resolve().parent.parent
+    said = 0
+    for folder in ("snapbench", "protocols", "instruments", "analysis", "design", "mocks"):
+        for f in (root / folder).rglob("*.py"):
+            tree = ast.parse(f.read_text())
+            for node in ast.walk(tree):
+                if isinstance(node, ast.Raise) or (
+                        isinstance(node, ast.Call) and getattr(node.func, "attr",
+                                                               getattr(node.func, "id", ""))
+                        in ("echo", "say", "secho", "BadInput", "InstrumentError")):
+                    for s in ast.walk(node):
+                        if isinstance(s, ast.Constant) and isinstance(s.value, str):
+                            said += 1
+                            assert not re.search(ISSUE_REF, s.value), (f, s.lineno, s.value)
+    assert said > 500
+
+
+def test_a_voice_of_a_multi_track_midi_file(tmp_path):
+    """A piano score's melody (the right hand, track 1) beside chords (track 2): the whole
+    file is refused with its voices listed; --track 1 plays; a track that is not there is
+    named with those that are."""
+    import mido
+
+    mid = mido.MidiFile(type=1)
+    tempo = mido.MidiTrack([mido.MetaMessage("track_name", name="Tempo"),
+                            mido.MetaMessage("set_tempo", tempo=600_000)])
+    rh = mido.MidiTrack([mido.MetaMessage("track_name", name="Right hand")])
+    for n in (76, 75, 76, 75, 76, 71, 74, 72, 69):  # Für Elise, bars 1-2
+        rh += [mido.Message("note_on", note=n, velocity=64, time=0),
+               mido.Message("note_off", note=n, velocity=0, time=240)]
+    lh = mido.MidiTrack([mido.MetaMessage("track_name", name="Left hand")])
+    for chord in ((45, 52), (57, 60)):
+        lh += [mido.Message("note_on", note=n, velocity=50, time=0, channel=1) for n in chord]
+        lh += [mido.Message("note_off", note=n, velocity=0, time=480 * (i == 0), channel=1)
+               for i, n in enumerate(chord)]
+    mid.tracks += [tempo, rh, lh]
+    p = tmp_path / "elise.mid"
+    mid.save(p)
+    rc, _, err = run("design", "sequence", "--midi", str(p))
+    assert rc == 2 and "polyphonic" in err and "2 voices" in err
+    assert "track 1 'Right hand' channel 1: 9 notes, one at a time" in err
+    assert "track 2 'Left hand' channel 2: 4 notes, chords" in err and "--track" in err
+    rc, out, err = run("design", "sequence", "--midi", str(p), "--track", "1", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["sequence"] == ["E5", "D#5", "E5", "D#5", "E5", "B4", "D5", "C5",
+                                           "A4"]
+    rc, out, _ = run("design", "sequence", "--midi", str(p), "--channel", "1", "--json")
+    assert rc == 0 and json.loads(out)["sequence"][0] == "E5"
+    rc, _, err = run("design", "sequence", "--midi", str(p), "--track", "2")
+    assert rc == 2 and "polyphonic" in err and "voices" not in err  # the voice was picked
+    rc, _, err = run("design", "sequence", "--midi", str(p), "--track", "7")
+    assert rc == 2 and "no track 7: the file has tracks 0-2" in err
+    rc, _, err = run("design", "sequence", "--notes", "A4 B4", "--track", "1")
+    assert rc == 2 and "pick a voice of a --midi file" in err

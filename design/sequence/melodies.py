@@ -70,16 +70,9 @@ def sort_alphabet(alphabet: list) -> list:
 MAX_MIDI_BYTES = 16 * 1024 * 1024
 
 
-@untrusted("MIDI file")
-def read_midi(path: str | Path) -> list[str]:
-    """Note-on order of a monophonic MIDI file, as note names.
-
-    Raises DesignError for an unreadable file, a file without notes, or overlapping notes
-    (naming the bar, beat and time of the first overlap).
-    """
+def _open_midi(path: Path):
     import mido
 
-    path = Path(path)
     try:
         if path.stat().st_size > MAX_MIDI_BYTES:
             raise DesignError(f"{path}: larger than {MAX_MIDI_BYTES >> 20} MB: not a melody")
@@ -98,6 +91,73 @@ def read_midi(path: str | Path) -> list[str]:
     if not 0 < tpb < 1 << 15:
         raise DesignError(f"{path.name}: {tpb} ticks per beat (SMPTE time code is not read; "
                           "export with metrical timing)")
+    return mid, tpb
+
+
+def _timeline(mid) -> list[tuple[int, int, object]]:
+    """Every message of every track as (tick, track, message), in time order (ties in the
+    order of the tracks, as mido.merge_tracks has them)."""
+    out = []
+    for k, track in enumerate(mid.tracks):
+        tick = 0
+        for msg in track:
+            tick += msg.time
+            out.append((tick, k, msg))
+    out.sort(key=lambda x: x[0])
+    return out
+
+
+def midi_voices(path: str | Path) -> list[dict]:
+    """The voices of a MIDI file: one per track and channel that has notes, as ``{"track"
+    (0 = the file's first track), "name" (the track's name), "channel" (1-16, as sequencers
+    number them), "notes", "chords" (whether its notes overlap: not a melody)}``."""
+    mid, _ = _open_midi(Path(path))
+    voices: dict[tuple[int, int], dict] = {}
+    sounding: dict[tuple[int, int], int] = {}
+    names = {k: next((m.name for m in tr if m.type == "track_name"), "")
+             for k, tr in enumerate(mid.tracks)}
+    for _, k, msg in _timeline(mid):
+        if msg.type == "note_on" and msg.velocity > 0:
+            v = voices.setdefault((k, msg.channel), {"track": k, "name": names[k],
+                                                     "channel": msg.channel + 1, "notes": 0,
+                                                     "chords": False})
+            v["notes"] += 1
+            if sounding.get((k, msg.channel)):
+                v["chords"] = True
+            sounding[(k, msg.channel)] = sounding.get((k, msg.channel), 0) + 1
+        elif msg.type == "note_off" or (msg.type == "note_on" and msg.velocity == 0):
+            if sounding.get((k, msg.channel)):
+                sounding[(k, msg.channel)] -= 1
+    return [voices[key] for key in sorted(voices)]
+
+
+def describe_voices(voices: list[dict]) -> str:
+    """``track 1 "Right hand" channel 1: 120 notes, one at a time; ...``"""
+    return "; ".join(f"track {v['track']}" + (f" {v['name']!r}" if v["name"] else "")
+                     + f" channel {v['channel']}: {v['notes']} notes, "
+                     + ("chords" if v["chords"] else "one at a time") for v in voices)
+
+
+@untrusted("MIDI file")
+def read_midi(path: str | Path, *, track: int | None = None,
+              channel: int | None = None) -> list[str]:
+    """Note-on order of a monophonic MIDI melody, as note names.
+
+    ``track`` (0 = the file's first) and ``channel`` (1-16) pick one voice of a file with
+    several (the melody of a piano score, say); tempo and time signature are read from every
+    track. Raises DesignError for an unreadable file, a voice that does not exist, a file
+    without notes, or overlapping notes (naming the bar, beat and time of the first overlap,
+    and, where the file has several voices, each of them to pick from).
+    """
+    import mido
+
+    path = Path(path)
+    mid, tpb = _open_midi(path)
+    if track is not None and not 0 <= track < len(mid.tracks):
+        raise DesignError(f"{path.name}: no track {track}: the file has tracks 0-"
+                          f"{len(mid.tracks) - 1} ({describe_voices(midi_voices(path))})")
+    if channel is not None and not 1 <= channel <= 16:
+        raise DesignError(f"channel {channel}: MIDI channels are 1-16")
     tempo = 500_000  # us per beat, the MIDI default
     numerator, denominator = 4, 4
     bar_start_tick, bar_index, bar_len = 0, 1, 4 * tpb
@@ -105,10 +165,10 @@ def read_midi(path: str | Path) -> list[str]:
     seconds = 0.0
     sounding: dict[tuple[int, int], tuple[float, int]] = {}
     notes: list[str] = []
-    for msg in mido.merge_tracks(mid.tracks):
-        if msg.time:
-            seconds += mido.tick2second(msg.time, tpb, tempo)
-            ticks += msg.time
+    for tick, k, msg in _timeline(mid):
+        if tick > ticks:
+            seconds += mido.tick2second(tick - ticks, tpb, tempo)
+            ticks = tick
         if ticks >= bar_start_tick + bar_len:  # whole bars passed, counted at once
             passed = (ticks - bar_start_tick) // bar_len
             bar_start_tick += passed * bar_len
@@ -121,21 +181,34 @@ def read_midi(path: str | Path) -> list[str]:
             if bar_len < 1:
                 raise DesignError(f"{path.name}: the time signature {numerator}/{denominator} "
                                   f"at {tpb} ticks per beat gives bars of no length")
+        elif not msg.type.startswith("note") or (
+                (track is not None and k != track)
+                or (channel is not None and msg.channel != channel - 1)):
+            continue
         elif msg.type == "note_on" and msg.velocity > 0:
             if sounding:
                 (ch, other), _ = next(iter(sounding.items()))
                 beat = (ticks - bar_start_tick) / (tpb * 4 / denominator) + 1
+                voices = [v for v in midi_voices(path)
+                          if (track is None or v["track"] == track)
+                          and (channel is None or v["channel"] == channel)]
+                pick = (f"; the file has {len(voices)} voices ({describe_voices(voices)}): "
+                        "pick a melody with --track N and --channel N" if len(voices) > 1
+                        else "")
                 raise DesignError(
                     f"{path.name}: polyphonic at bar {bar_index}, beat {beat:.2f} "
                     f"(t = {seconds:.3f} s): {note_name(msg.note)} starts while "
                     f"{note_name(other)} still sounds; the designer needs one note at a time"
-                )
+                    + pick)
             sounding[(msg.channel, msg.note)] = (seconds, ticks)
             notes.append(note_name(msg.note))
         elif msg.type == "note_off" or (msg.type == "note_on" and msg.velocity == 0):
             sounding.pop((msg.channel, msg.note), None)
     if not notes:
-        raise DesignError(f"{path.name}: the MIDI file contains no notes")
+        voice = "".join([f" on track {track}" if track is not None else "",
+                         f" on channel {channel}" if channel is not None else ""])
+        raise DesignError(f"{path.name}: the MIDI file contains no notes{voice}"
+                          + (f" ({describe_voices(midi_voices(path))})" if voice else ""))
     return notes
 
 

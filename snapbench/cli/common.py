@@ -35,6 +35,34 @@ STUDY = click.option("--study", type=click.Path(dir_okay=False),
 RO = click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
 
 
+def midi_voice(fn):
+    """--track and --channel: the voice of a MIDI file with several (a piano score's melody)."""
+    fn = click.option("--channel", type=click.IntRange(1, 16), default=None,
+                      help="The MIDI channel of the melody (1-16), with --midi.")(fn)
+    return click.option("--track", type=click.IntRange(min=0), default=None,
+                        help="The MIDI track of the melody (0 = the file's first), with "
+                             "--midi; a file with several voices lists them.")(fn)
+
+
+def read_melody(melody, notes, midi, track=None, channel=None) -> list[str]:
+    """The melody of exactly one of --melody NAME, --notes TEXT, --midi FILE (with its
+    --track and --channel). An option given empty is given: refused as empty, not taken for
+    its absence."""
+    from ..design.sequence import melodies
+
+    given = [x for x in (melody, notes, midi) if x is not None]
+    if len(given) != 1:
+        raise BadInput("give the melody once: --melody NAME, --notes \"B4 B4 C5 ...\" or "
+                       "--midi FILE.mid")
+    if midi is None and (track is not None or channel is not None):
+        raise BadInput("--track and --channel pick a voice of a --midi file")
+    if melody is not None:
+        return melodies.builtin(melody)
+    if notes is not None:
+        return melodies.parse_notes(notes)
+    return melodies.read_midi(midi, track=track, channel=channel)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="snapbench")
 def cli() -> None:

@@ -1,5 +1,5 @@
 """`snapbench demo`: the closed loop, from a melody to a verified performance, with the yield
-of the design under manufacturing scatter (#10)."""
+of the design under manufacturing scatter (docs/closed-loop.md)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, read_number
-from .common import EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm, pressure_kpa
+from .common import (EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm, midi_voice,
+                     pressure_kpa, read_melody)
 
 STEPS = 6
 
@@ -93,14 +94,21 @@ def _keys_for(cfg, names: list[str]):
     return replace(cfg, keys=replace(cfg.keys, pins=pins))
 
 
+def _write(report: dict) -> None:
+    """The report's figures, from what the chain has done so far, and the page."""
+    from ..report import draw_figures, write_report
+
+    drawn = draw_figures(report["doc"], report["chart"], report["folder"])
+    report["figures"] = {name: path for name, (path, _) in drawn.items()}
+    write_report(report["doc"]["report"], report)
+
+
 def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
     """Stop the chain at ``step``: the report says where and why; exit status 1."""
-    from ..report import write_report
-
     doc = report["doc"]
     doc.update(correct=False, stopped={"step": step, "what": what, "reason": why})
     click.echo(f"step {step}/{STEPS} ({what}): {why}", err=True)
-    write_report(doc["report"], report)
+    _write(report)
     if as_json:
         click.echo(json.dumps(doc))
     sys.exit(EXIT_NO_SOLUTION)
@@ -111,6 +119,7 @@ def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
 @click.option("--notes", "notes_text", default=None, help='The melody as notes, "B4 B4 C5".')
 @click.option("--midi", default=None, type=click.Path(dir_okay=False),
               help="A monophonic MIDI file.")
+@midi_voice
 @click.option("--material", default="pdms", show_default=True,
               type=click.Choice(["pdms", "dragon-skin-30"]), help="Actuator material (sets G).")
 @RO
@@ -147,20 +156,20 @@ def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
 @click.option("--overwrite", is_flag=True, help="Replace an earlier demo in --out.")
 @JSON
 @STUDY
-def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_text,
+def demo(melody, notes_text, midi, track, channel, material, ro_text, placement, g_text, mach_text,
          align_text, nominal, seed, builds, workers, scheduler, play_text, supply_text,
          pv_cycles, step_s, folder, overwrite, as_json, study):
-    """The paper's chain on the simulated rig, end to end (#10):
+    """The paper's chain on the simulated rig, end to end (S8, docs/closed-loop.md):
 
     \b
-    1. threshold orderings that play the melody (#2);
-    2. thresholds and geometries from the selection chart (#5): --placement robust maximises
+    1. threshold orderings that play the melody (S7, as `design sequence`);
+    2. thresholds and geometries from the selection chart (S6): --placement robust maximises
        the yield under the tolerances, rules keeps S8's 1.8 kPa gap and sensitivity limits;
     3. "manufacture": each actuator's G and geometry drawn with the tolerances (--g-scatter,
        --machining, --alignment; --nominal for none), its thresholds and volumes read off the
        chart at the geometry it really has;
-    4. a PV characterisation of every actuator on the simulated rig (#4);
-    5. the measured orderings checked, the signal planned and played (#7);
+    4. a PV characterisation of every actuator on the simulated rig (S3.2, as `run pv`);
+    5. the measured orderings checked, the signal planned and played (as `run piano`);
     6. the yield: --yield builds of both placements on the same draws, the share that plays
        the melody exactly, with a 95 % interval and the pairs that fail most.
 
@@ -176,12 +185,11 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     from ..design.demonstrator import MATERIALS, DemonstratorError
     from ..design.sequence import solver as sequence
     from .design_shell import load_chart
-    from .run_piano import _melody
 
     t0 = time.monotonic()
     if melody is None and notes_text is None and midi is None:
         melody = "ode-to-joy"
-    notes = _melody(melody, notes_text, midi)
+    notes = read_melody(melody, notes_text, midi, track, channel)
     tol = cl.Tolerances(_percent(g_text, "--g-scatter"),
                         length_mm(mach_text, "--machining", positive=False),
                         length_mm(align_text, "--alignment", positive=False),
@@ -217,7 +225,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
                  "material": material, "g_kpa": g_kpa, "ro_mm": ro, "placement": placement,
                  "tolerances": vars(tol), "nominal": nominal, "seed": seed,
                  "report": str(out / "report.html")}
-    report = {"doc": doc, "figures": {}}
+    report = {"doc": doc, "figures": {}, "chart": chart, "folder": out}
 
     # 1. qualitative design
     res = sequence.solve(list(notes), max_solutions=1)
@@ -296,7 +304,6 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
     say(f"step 4/{STEPS} (characterisation): measured "
         + ", ".join(f"{n} {r['p_max_kpa']:.2f}/{r['p_min_kpa']:.2f}" for n, r in th.items())
         + " kPa")
-    _figures(report, chart, designs, acts, placement, g_kpa, sol, th, out)
 
     # 5. the performance (a refusal is reported, and the yield still computed)
     outcome = _perform(report, notes, th, line, cfg, perf, play_gap, step_s, say)
@@ -305,9 +312,7 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
         _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds,
                seed, workers, scheduler, out, say)
     doc["seconds"] = round(time.monotonic() - t0, 1)
-    from ..report import write_report
-
-    write_report(out / "report.html", report)
+    _write(report)
     if as_json:
         click.echo(json.dumps(doc))
     else:
@@ -316,35 +321,9 @@ def demo(melody, notes_text, midi, material, ro_text, placement, g_text, mach_te
         sys.exit(EXIT_NO_SOLUTION)
 
 
-def _figures(report, chart, designs, acts, placement, g_kpa, sol, th, out: Path) -> None:
-    from ..analysis.figures import pv_family_figure
-    from ..design.demonstrator import allowed
-    from ..design.figures import plot_chart, plot_preisach
-    from ..protocols import runfile
-
-    other = [(f"{a.name} ({k})", a.theta_deg, a.ts_over_ro) for k, v in designs.items()
-             if k != placement for a in v]
-    f = report["figures"]
-    f["chart"] = out / "chart.png"
-    plot_chart(chart, f["chart"], markers=[(a.name, a.theta_deg, a.ts_over_ro) for a in acts],
-               reference=other, g_kpa=g_kpa)
-    f["preisach"] = out / "preisach.png"
-    plot_preisach(chart, acts, g_kpa, f["preisach"], candidates=allowed(chart, g_kpa),
-                  s_max=sol.s_max, s_min=sol.s_min)
-    curves = []
-    for a in acts:
-        run = runfile.read(th[a.name]["source"])
-        m = run.measurement()
-        res = run.analysis or {}
-        curves.append((a.name, m["volume_ul"], m["p_kpa"], res))
-    f["pv"] = out / "pv.png"
-    pv_family_figure(curves, str(f["pv"]), "measured PV curves of the built actuators (Fig. 4E)")
-
-
 def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds, seed,
            workers, scheduler, out: Path, say) -> None:
     from ..design import closedloop as cl
-    from ..design.figures import plot_yield
 
     draws = cl.Draws.sample(builds, len(sol.s_max), seed + 1)
     t = time.monotonic()
@@ -363,8 +342,6 @@ def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply,
     doc = report["doc"]
     doc["yield"] = {k: v["yield"] for k, v in results.items()}
     doc["yield_detail"] = results
-    report["figures"]["yield"] = out / "yield.png"
-    plot_yield(results, report["figures"]["yield"])
     say(f"step 6/{STEPS} (yield, {builds} builds each, {time.monotonic() - t:.1f} s): "
         + "; ".join(f"{k} {100 * v['yield'][0]:.1f} % [{100 * v['yield'][1]:.1f}, "
                     f"{100 * v['yield'][2]:.1f}]" for k, v in results.items()))
@@ -372,7 +349,7 @@ def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply,
 
 def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
     from ..design.performance import Refused
-    from ..protocols import registry, runfile
+    from ..protocols import registry
     from ..protocols.engine import Answers
     from ..protocols.runner import run_protocol
     from .run_piano import _export_midi, piano_params, plan
@@ -398,8 +375,6 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
                performance_run=str(perf))
     midi = _export_midi(perf, echo=False)
     doc["midi"] = str(midi)
-    report["figures"]["piano"] = perf.with_name("piano.png")
-    registry.get("piano").figure(runfile.read(perf), res, str(report["figures"]["piano"]))
     say(f"step 5/{STEPS} (performance): {len(res['played'])} of {len(notes)} notes, "
         + ("every note correct" if res["correct"] else
            f"differs from note {(res['first_wrong_note'] or 0) + 1}"))

@@ -8,26 +8,14 @@ import time
 
 import click
 
-from .common import BadInput, EXIT_NO_SOLUTION, JSON, design, writable_file
-
-
-def load_sequence(melody: str | None, notes: str | None, midi: str | None) -> list[str]:
-    from ..design.sequence import melodies
-
-    given = [x is not None for x in (melody, notes, midi)]
-    if sum(given) != 1:
-        raise BadInput("give exactly one of --melody NAME, --notes TEXT or --midi FILE")
-    if melody is not None:
-        return melodies.builtin(melody)
-    if notes is not None:
-        return melodies.parse_notes(notes)
-    return melodies.read_midi(midi)
+from .common import BadInput, EXIT_NO_SOLUTION, JSON, design, midi_voice, read_melody, writable_file
 
 
 @design.command("sequence", short_help="Threshold orderings that play a sequence, with their signals (S7).")
 @click.option("--melody", help="Built-in melody name (ode-to-joy).")
 @click.option("--notes", help='Symbols separated by spaces, e.g. "B4 B4 C5 D5".')
 @click.option("--midi", type=click.Path(dir_okay=False), help="Monophonic MIDI file.")
+@midi_voice
 @click.option("--max-solutions", default=100, show_default=True, type=click.IntRange(min=0),
               help="How many solutions to list.")
 @click.option("--signals", "n_signals", default=10, show_default=True,
@@ -39,7 +27,7 @@ def load_sequence(melody: str | None, notes: str | None, midi: str | None) -> li
               help="Seconds for counting the solutions exactly; past it the count is a lower "
                    "bound, said so (weakly constrained sequences have astronomically many).")
 @JSON
-def design_sequence(melody, notes, midi, max_solutions, n_signals, budget_s, as_json):
+def design_sequence(melody, notes, midi, track, channel, max_solutions, n_signals, budget_s, as_json):
     """Every threshold ordering (s_max, s_min) that plays a sequence, with its pressure signal.
 
     A signal step ["up", X] raises the pressure to just above p_max of X; ["down", X] lowers it
@@ -49,7 +37,7 @@ def design_sequence(melody, notes, midi, max_solutions, n_signals, budget_s, as_
     """
     from ..design.sequence import melodies, solver as sequence, signal
 
-    w = load_sequence(melody, notes, midi)
+    w = read_melody(melody, notes, midi, track, channel)
     t0 = time.perf_counter()
     result = sequence.solve(w, max_solutions=max_solutions, count_budget_s=budget_s)
     seconds = time.perf_counter() - t0

@@ -141,8 +141,8 @@ def _modes(text: str) -> tuple:
               help="Dataset JSON to write (default: runs/study-mesh<N>.json; the shipped "
                    "datasets in design/data/ are replaced only by naming them).")
 @click.option("--import", "imports", multiple=True, type=click.Path(exists=True),
-              help="Build the study from simulation JSON files (e.g. Abaqus results in #4's "
-                   "shape) or folders of them instead of simulating; needs --out.")
+              help="Build the study from simulation JSON files (e.g. Abaqus results in the "
+                   "shape `snapbench analyze` reads) or folders of them instead of simulating; needs --out.")
 def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache_dir, out,
                  imports):
     """Run the shell model over a (theta_s, t_s/r_o) grid (S6.1); resumable, cached per point.

@@ -9,7 +9,8 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, read_number
-from .common import shown_plainly, EXIT_NO_SOLUTION, SHOW, BadInput, run, show_files
+from .common import (EXIT_NO_SOLUTION, SHOW, BadInput, midi_voice, read_melody, run, show_files,
+                     shown_plainly)
 from .running import execute, run_options
 
 # the simulated piano: thresholds (p_max, p_min, kPa) in the Table S5 orderings (s_max G4 A4 D4
@@ -41,21 +42,6 @@ def parse_piano(spec: str) -> dict[str, tuple[float, float]]:
     if not out:
         raise BadInput("--sim-piano is empty")
     return out
-
-
-def _melody(melody, notes_text, midi):
-    from ..design.sequence.melodies import builtin, parse_notes, read_midi
-
-    # an option given empty is given: it is refused as empty, not taken for its absence
-    given = [x for x in (melody, notes_text, midi) if x is not None]
-    if len(given) != 1:
-        raise BadInput("give the melody once: --melody NAME, --notes \"B4 B4 C5 ...\" or "
-                       "--midi FILE.mid")
-    if melody is not None:
-        return builtin(melody)
-    if notes_text is not None:
-        return parse_notes(notes_text)
-    return read_midi(midi)
 
 
 def _thresholds_file(path: str) -> dict:
@@ -192,6 +178,7 @@ def show_piano(res: dict | None, as_json: bool, path) -> None:
               help='The melody as notes, e.g. "B4 B4 C5 D5".')
 @click.option("--midi", default=None, type=click.Path(dir_okay=False),
               help="A monophonic MIDI file.")
+@midi_voice
 @click.option("--thresholds", "thresholds_file", default=None, type=click.Path(dir_okay=False),
               help="Measured thresholds per note (JSON: note -> p_max_kpa, p_min_kpa, "
                    "p_max_std_kpa, p_min_std_kpa).")
@@ -206,7 +193,7 @@ def show_piano(res: dict | None, as_json: bool, path) -> None:
               help="Simulated piano: NOTE=PMAX/PMIN in kPa per actuator (sim rig only).")
 @click.option("--pv-cycles", default=3, show_default=True, type=click.IntRange(1, 100),
               help="PV cycles characterising each simulated actuator first.")
-def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, gap_kpa,
+def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_runs, step_s, gap_kpa,
                   sim_piano, pv_cycles, **common):
     """Play a melody (S7.4, S8): thresholds from --thresholds or --pv runs (on the simulated
     rig, each actuator is first characterised by the PV protocol, one run file each beside
@@ -224,7 +211,7 @@ def run_piano_cmd(melody, notes_text, midi, thresholds_file, pv_runs, step_s, ga
     from ..design.performance import Refused
     from ..instruments.config import load
 
-    notes = _melody(melody, notes_text, midi)
+    notes = read_melody(melody, notes_text, midi, track, channel)
     if common.get("resume_file"):
         raise BadInput("a performance is not resumed: play it again with --out")
     out = common.get("out")
