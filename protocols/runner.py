@@ -87,7 +87,7 @@ def run_pv(out: str | Path, config: RigConfig, params: PVParams, **kw) -> RunOut
 def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: Answers,
                  sim_options: dict | None = None, actuator_meta: dict | None = None,
                  notes: str = "", resume: bool = False, progress: bool = True,
-                 sinks=(), controls=()) -> RunOutcome:
+                 sinks=(), controls=(), say=None) -> RunOutcome:
     """Run ``proto`` (a :class:`registry.Protocol`) on the configured rig into ``out``;
     analyse it when complete. ``sinks`` get the engine's events, ``controls`` may pause,
     resume and abort it (:class:`engine.Control`; the live window is both).
@@ -97,6 +97,8 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
     continued in place as its next attempt, from the last checkpoint, with the clock running on
     from the last row. A simulated actuator keeps its conditioning: it is given the volume
     history the file records. A finished run is not run again (``already_finished``).
+
+    ``say(line)``, once the rig is connected: which of its instruments are simulations.
     """
     out = Path(out)
     lock = runfile.LockFile(out)
@@ -139,6 +141,11 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
             params.check()
             _check_answers(proto, params, answers, resume_from=None, config=config)
         rig = open_rig(config, sim_options=sim_options, clock_start_s=clock_start)
+        simulated = config.simulated_instruments()
+        if say is not None and simulated:
+            say(f"SIM  {', '.join(simulated)}: "
+                + ("the built-in simulated rig" if config.simulated else "a simulated DAQ")
+                + "; nothing recorded here is measured on hardware")
         try:
             if resume:
                 writer = runfile.RunWriter.append_to(out)

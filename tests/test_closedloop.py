@@ -99,6 +99,54 @@ def test_the_report_shows_each_step_and_carries_its_figures_and_midi(demo):
     assert (d / "DEMO" / "piano.mid").read_bytes() == base64.b64decode(midi)
 
 
+def test_the_reports_figures_read_at_the_pages_width(demo, monkeypatch, tmp_path):
+    """Every figure of the report, drawn again from what the demo left: no text smaller than
+    9 px at the page's width, no two texts drawn over each other, no axes over other axes
+    (the chart's achievable range once covered a corner of a chart as an inset); and no
+    issue numbers on the page."""
+    import figcheck
+    from snapbench.report import PAGE_PX, draw_figures
+
+    d, doc, _ = demo
+    monkeypatch.chdir(d)  # the document names its run files as the demo was given them
+    drawn = draw_figures(doc, Chart.load(), tmp_path)
+    assert sorted(drawn) == ["chart", "piano", "preisach", "pv", "yield"]
+    for name, (_, fig) in drawn.items():
+        assert figcheck.problems(fig, page_px=PAGE_PX) == [], name
+    page = (d / "DEMO" / "report.html").read_text()
+    assert not re.search(r"(?<![\w&/])#\d+", page.split("<body>")[1].replace("&#", ""))
+
+
+def test_the_report_opens_in_headless_chromium(demo):
+    """The page as a reader's browser shows it: no console error, every figure decoded."""
+    playwright = pytest.importorskip("playwright.sync_api")
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("headless Chromium: apt-get install chromium")
+    d, _, _ = demo
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run"])
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 900})
+            errors = []
+            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto((d / "DEMO" / "report.html").resolve().as_uri())
+            images = page.evaluate("[...document.images].map(i => [i.alt, i.complete, "
+                                   "i.naturalWidth, i.getBoundingClientRect().width])")
+        finally:
+            browser.close()
+    assert errors == []
+    assert [alt for alt, *_ in images] == ["chart", "Preisach plane", "measured PV curves",
+                                           "performance timeline", "yield"]
+    for alt, complete, natural, shown in images:
+        assert complete and natural > 0 and 0 < shown <= 1100, alt
+
+
 def test_the_characterisation_measures_what_was_built(demo):
     """The PV runs recover each built actuator's thresholds to within MEAS_SIGMA_KPA, the
     Monte Carlo's measurement error; and the build carries the scatter (not the design)."""
@@ -308,6 +356,15 @@ def test_midi_melodies(tmp_path):
     assert "nothing was built and nothing moved" in p.stderr
     for folder in ("BAD", "WIDE"):
         assert sorted(x.name for x in (tmp_path / folder).iterdir()) == ["report.html"]
+    # the report of the unplayable melody shows the witness in full, and no step it never
+    # reached
+    page = (tmp_path / "BAD" / "report.html").read_text()
+    assert "Shortest unplayable passage: notes 1-7 of 7" in page and "<pre>" in page
+    assert "Stopped here" in page
+    for heading in ("2. Placement", "3–4. Manufactured", "5. Performance", "6. Yield"):
+        assert heading not in page
+    page = (tmp_path / "WIDE" / "report.html").read_text()
+    assert "2. Placement" in page and "Stopped here" in page and "5. Performance" not in page
 
 
 @pytest.mark.parametrize("args, needle", [

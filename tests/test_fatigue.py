@@ -22,13 +22,19 @@ import h5py
 import numpy as np
 import pytest
 
-from snapbench.analysis.conditions import line_fit
 from snapbench.protocols import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 DRIFT = -2e-5
 SPEC = f"pmax=13.29kPa pmin=4.28kPa visco=0.5kPa drift={DRIFT}"
 PV_S = 2 * 800 / 50  # one PV cycle at the defaults, s
+
+
+def said(stderr: str) -> list[str]:
+    """stderr's lines after the one that marks the simulated rig's instruments SIM."""
+    lines = [x for x in stderr.splitlines() if x.strip()]
+    assert lines and lines[0].startswith("SIM  "), stderr
+    return lines[1:]
 
 
 def run(*args, timeout=600):
@@ -76,7 +82,8 @@ def test_the_campaign_recovers_the_configured_drift(long_rest):
         # five cycles (0.003 kPa); the shift left after an hour's rest is 0.001 kPa
         assert np.max(np.abs(y - truth)) < 0.01, (q, y - truth)
         se = [c[f"{q}_std_kpa"] / math.sqrt(5) for c in chars]
-        b_true, _, _ = line_fit([c["cycle"] for c in chars], truth, se)
+        # the truth's slope by numpy's weighted least squares, not the fit under test
+        b_true = np.polyfit([c["cycle"] for c in chars], truth, 1, w=1 / np.asarray(se))[0]
         b, sb = res[f"slope_{q}_kpa_per_cycle"]
         assert abs(b - b_true) <= 3 * sb, (q, b, sb, b_true)  # 3 of its own standard errors
     assert res["n0"]["p_max_kpa"] == chars[0]["p_max_kpa"]
@@ -133,7 +140,7 @@ def test_a_burst_stops_the_campaign_with_the_reason(tmp_path):
             "--sim-fault", "burst=25kPa")  # PV strokes of 900 µL stay below 21 kPa
     assert p.returncode == 1, p.stderr
     assert "missed its plateaus" in p.stderr and "burst" in p.stderr
-    assert "rig left safe" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+    assert "rig left safe" in p.stderr and len(said(p.stderr)) == 1
     a = run("analyze", str(out), "--json")
     res = json.loads(a.stdout)
     assert res["cycles_completed"] < 300 and "missed its plateaus" in res["stopped"]
@@ -361,7 +368,7 @@ def test_a_lost_instrument_stops_the_loading_and_keeps_its_cycles(tmp_path, faul
     p = run("run", "fatigue", "--rig", "sim", "--cycles", "600", "--schedule", "300", "--out",
             str(out), "--yes", "--sim-fault", fault)
     assert p.returncode == 1 and needle in p.stderr, p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1
+    assert len(said(p.stderr)) == 1
     r = runfile.read(out)
     assert not r.damage and 30 <= r.cycles.size <= 50
     assert np.array_equal(r.cycles["cycle"], np.arange(r.cycles.size))

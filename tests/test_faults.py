@@ -43,7 +43,8 @@ def test_each_simulated_fault_stops_the_run_safely(tmp_path, clean, spec, fault_
     out = tmp_path / "r.h5"
     p = run("run", "pv", "--out", str(out), "--yes", "--sim-fault", spec)
     assert p.returncode == 1
-    lines = p.stderr.strip().splitlines()
+    sim, *lines = p.stderr.strip().splitlines()
+    assert sim.startswith("SIM  arduino, pump, transducer, valve, keys: the built-in simulated")
     assert len(lines) == 1 and lines[0].startswith(f"fault: {instrument}: "), p.stderr
     assert words in lines[0] and "Traceback" not in p.stderr
     r = runfile.read(out)
@@ -162,7 +163,7 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, moment):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert "Traceback" not in err and "Exception ignored" not in err, err
-    lines = err.strip().splitlines()
+    lines = [x for x in err.splitlines() if x.strip() and not x.startswith("SIM  ")]
     assert len(lines) <= 2, err  # the pause notice, then the line that says how it ended
     # 130, or death by SIGINT itself (-2 here, which a shell reports as 130 too)
     assert proc.returncode in (1, 130, -2)
@@ -191,3 +192,27 @@ def test_ctrl_c_while_the_command_is_still_importing_is_one_line(tmp_path):
                        stdin=subprocess.DEVNULL, preexec_fn=_sigint_as_at_a_terminal,
                        cwd=tmp_path)
     assert p.stderr == "interrupted\n" and p.returncode == 130, p.stderr[-400:]
+
+
+def test_the_measurement_compares_each_cycle_with_the_one_before(tmp_path):
+    """A leak that starts in the measurement, small enough to pass (about 1.3 µL a cycle,
+    under the 3 µL a cycle may lose): every measured cycle's balance says what the circuit
+    lost in that cycle, which the record gives independently (the leak's rate times the
+    integral of the pressure over the cycle), and the run completes. Compared with the first
+    measured cycle instead, the losses would add up and stop the run at its third cycle."""
+    rate = 0.004  # µL/s per kPa
+    out = tmp_path / "r.h5"
+    p = run("run", "pv", "--out", str(out), "--yes", "--cycles", "6",
+            "--sim-fault", f"leak={rate}@378s")
+    assert p.returncode == 0, p.stderr
+    r = runfile.read(out)
+    m = r.measurement()
+    assert m["t_s"][0] < 378 < m["t_s"][m["cycle"] == 1][0]  # it began in the first cycle
+    dt = 2.0833333 / 50.0  # each step's dwell at 50 µL/s
+    balances = [e["data"] for e in r.events
+                if e["kind"] == "balance" and e["data"]["phase"] == "measurement"]
+    assert [b["cycle"] for b in balances] == [1, 2, 3, 4, 5]
+    for b in balances:
+        lost = rate * np.sum(m["p_kpa"][m["cycle"] == b["cycle"]]) * dt
+        assert 1.0 < lost < 3.0
+        assert b["lost_ul"] == pytest.approx(lost, rel=0.25), b

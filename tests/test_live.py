@@ -386,7 +386,7 @@ def test_live_without_a_display_says_so_and_runs_on(tmp_path):
                               "--volume", "600", "--out", str(out), "--live", "--json"],
                        capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr
-    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    lines = [x for x in p.stderr.splitlines() if x.strip() and not x.startswith("SIM  ")]
     assert lines == ["live: no display (DISPLAY and WAYLAND_DISPLAY are unset); the run goes "
                      "on without the window"], p.stderr
     assert json.loads(p.stdout)["p_max_kpa"] > 0

@@ -74,3 +74,22 @@ def test_an_answer_file_must_answer_the_load_prompts(tmp_path):
     p = run("run", "load", "--answers", str(ans), "--out", str(tmp_path / "x.h5"))
     assert p.returncode == 2 and "'weight'" in p.stderr
     assert not (tmp_path / "x.h5").exists()
+
+
+def test_unequal_lever_arms_scale_the_force(tmp_path):
+    """F_y = m g weight_arm / peg_arm: a 100 g weight on a 200 mm arm presses a peg on a
+    100 mm arm with 2 m g; the run file records that force for each mass."""
+    from snapbench.instruments.config import LeverConfig
+
+    assert LeverConfig(200.0, 100.0, 9.81).force_n(100.0) == pytest.approx(0.1 * 9.81 * 2)
+    assert LeverConfig(100.0, 200.0, 9.81).force_n(100.0) == pytest.approx(0.1 * 9.81 / 2)
+    rig = tmp_path / "rig.toml"
+    rig.write_text('[arduino]\nport = "sim"\n[lever]\nweight_arm_mm = 200.0\n'
+                   'peg_arm_mm = 100.0\n')
+    out = tmp_path / "load.h5"
+    p = run("run", "load", "--rig", str(rig), "--masses", "0,50g", "--cycles", "1",
+            "--volume", "600", "--out", str(out), "--yes", "--json")
+    assert p.returncode == 0, p.stderr
+    assert runfile.read(out).parameters["forces_n"] == pytest.approx([0.0, 0.05 * 9.81 * 2])
+    assert [r["f_y_n"] for r in json.loads(p.stdout)["loads"]] == pytest.approx(
+        [0.0, 0.05 * 9.81 * 2])

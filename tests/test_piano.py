@@ -146,3 +146,18 @@ def test_thresholds_files_are_untrusted(tmp_path):
         p = run("run", "piano", "--rig", "sim", "--notes", "G4", "--thresholds", str(f),
                 "--out", str(tmp_path / "P.h5"), "--yes")
         assert p.returncode == 2 and "--thresholds" in p.stderr, (text, p.stderr)
+
+
+def test_a_spread_wider_than_the_gap_widens_the_margin():
+    """Each threshold keeps max(gap/2, 3 sigma) from a level: with A's p_max measured at
+    10 ± 0.5 kPa (3 sigma = 1.5 kPa, more than gap/2 = 0.9) and B's at 14 kPa exactly, the
+    level that raises A sits midway between 10 + 1.5 and 14 - 0.9; two thresholds 2.5 kPa
+    apart with 0.5 kPa spreads (3.0 kPa of margins) cannot be separated."""
+    from snapbench.design.performance import Measured, Refused, place_levels
+
+    th = {"A": Measured(10.0, 2.0, 0.5, 0.0), "B": Measured(14.0, 4.0, 0.0, 0.0)}
+    level, _ = place_levels([("up", "A"), ("up", "B")], th, gap_kpa=1.8)
+    assert level == pytest.approx(((10.0 + 3 * 0.5) + (14.0 - 1.8 / 2)) / 2)
+    th = {"A": Measured(10.0, 2.0, 0.5, 0.0), "B": Measured(12.5, 4.0, 0.5, 0.0)}
+    with pytest.raises(Refused, match="too close to separate"):
+        place_levels([("up", "A"), ("up", "B")], th, gap_kpa=1.8)

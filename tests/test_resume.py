@@ -177,3 +177,33 @@ def test_a_damaged_finished_run_is_not_taken_for_finished(tmp_path):
     p = subprocess.run(CLI + ["run", "pv", "--resume", str(tmp_path / "cut.h5"), "--yes"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "damaged" in p.stderr and len(p.stderr.splitlines()) == 1
+
+
+def test_a_seal_whose_digest_was_changed_is_refused(tmp_path):
+    """One byte of the fourth seal's digest changed (a bit flipped on a disk, an edit by
+    hand): the reader trusts the three seals before it and no later one, calls the file
+    damaged, `analyze` refuses it without --salvage, and a resume refuses a finished run it
+    cannot trust."""
+    import h5py
+
+    out = tmp_path / "run.h5"
+    p = subprocess.run(CLI + ["run", "pv", "--out", str(out), "--yes", "--cycles", "2"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    good = runfile.read(out)
+    assert good.damage is None and good.trust["seals"] == good.trust["seals_in_file"] >= 5
+    with h5py.File(out, "r+") as f:
+        seals = f["seals"][:]
+        digest = bytearray(bytes(seals[3]["digest"]))
+        digest[5] = ord("0") if digest[5] != ord("0") else ord("1")
+        seals[3]["digest"] = bytes(digest)
+        f["seals"][:] = seals
+    bad = runfile.read(out)
+    assert bad.trust["seals"] == 3 and bad.trust["seals_in_file"] == good.trust["seals_in_file"]
+    assert bad.trust["sealed_samples"] == good.seals[2]["samples"]
+    assert "do not verify" in bad.damage
+    p = subprocess.run(CLI + ["analyze", str(out)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "damaged" in p.stderr and "--salvage" in p.stderr
+    p = subprocess.run(CLI + ["run", "pv", "--resume", str(out), "--yes"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and "damaged" in p.stderr

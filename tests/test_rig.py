@@ -296,6 +296,34 @@ def test_valve_through_a_daq_analog_output():
         assert rig.sim.line.setpoint == 0.0
 
 
+@pytest.mark.parametrize("output", ["pwm", "daq"])
+def test_the_valve_ceiling_holds_on_every_output_path(output):
+    """valve.max_kpa (60 kPa) is the rig's safety: a setpoint above it is refused on the PWM
+    path and on the DAQ's analog output, and so is a hardware-timed waveform that goes above
+    it anywhere; the line never sees the excess."""
+    cfg = builtin_sim()
+    cfg = replace(cfg, valve=replace(cfg.valve, output=output))
+    with open_rig(cfg) as rig:
+        rig.valve.set_kpa(30.0)
+        rig.clock.sleep(0.5)
+        for bad in (60.01, 61.0, 199.0, float("nan")):
+            with pytest.raises(ValueError, match="max_kpa"):
+                rig.valve.set_kpa(bad)
+        assert rig.valve.setpoint_kpa == 30.0
+        rig.clock.sleep(0.5)
+        assert rig.sim.line_kpa() == pytest.approx(30.0, abs=200 / 255)
+        if output == "daq":
+            with pytest.raises(ValueError, match="max_kpa"):
+                rig.valve.play([0.0, 30.0, 60.5, 0.0], 100.0, 3)
+            rig.clock.sleep(1.0)
+            assert rig.sim.line_kpa() == pytest.approx(30.0, abs=0.05)  # nothing was played
+            rig.valve.play([0.0, 30.0, 60.0, 0.0], 100.0, 1)  # at the ceiling itself: fine
+        else:
+            with pytest.raises(InstrumentError, match="DAQ analog output"):
+                rig.valve.play([0.0, 30.0], 100.0, 1)
+        rig.valve.vent()
+
+
 def test_slew_limited_valve_ramps_in_clock_time():
     cfg = builtin_sim()
     cfg = replace(cfg, valve=replace(cfg.valve, slew_kpa_s=20.0))
@@ -344,3 +372,15 @@ def test_mains_window_is_whole_periods_within_the_step(step_s, periods):
         assert (a + b) / 2 == pytest.approx(10.0 + step_s / 2)
         if step_s >= 0.02:
             assert b - a <= step_s + 1e-12  # never longer than the step it stands for
+
+
+def test_a_default_run_carries_the_mains_pickup_of_the_paper_rig():
+    """The simulated transducer has the paper's main noise source, 50 Hz pickup (0.5 kPa
+    here), on top of 0.05 kPa of white noise: the spread of the samples within a step is the
+    RMS of both, sqrt(0.5^2 / 2 + 0.05^2) = 0.357 kPa, whatever the step's mean; without the
+    pickup it would be 0.05."""
+    with rig_with() as rig:
+        prime(rig)
+        samples = rig.stroke(200.0, 50.0)
+    spread = np.median([s.p_std_kpa for s in samples])
+    assert spread == pytest.approx(np.sqrt(0.5**2 / 2 + 0.05**2), rel=0.1)

@@ -93,7 +93,7 @@ def test_a_killed_sweep_resumes_at_its_next_cycle(tmp_path):
 
 @pytest.mark.parametrize("flows,needle", [
     ("", "--flows is empty"),
-    ("16,abc", "'abc' is not a number"),
+    ("16,abc", "'abc' is not a finite number"),
     ("16,120", "(0, 90]"),
     ("50", "at least two different"),
     ("50,50", "at least two different"),
@@ -113,3 +113,29 @@ def test_resume_refuses_a_run_of_another_kind(tmp_path):
     p = run("run", "sweep", "--resume", str(out), "--yes")
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     assert "'pv' run file" in p.stderr and "run pv --resume" in p.stderr
+
+
+def test_the_slopes_weigh_each_rate_by_its_standard_error():
+    """One rate measured badly (a spread of 5 kPa over its cycles) and 0.5 kPa off: the slope
+    follows the four good rates, as numpy's weighted least squares does; an unweighted fit
+    would be pulled five times over by the bad one. The slope's error is the weighted one."""
+    import numpy as np
+
+    from snapbench.analysis.conditions import threshold_slopes
+
+    q = np.array([16.0, 30.0, 50.0, 70.0, 90.0])
+    p = 13.0 + 0.001 * q + np.array([0.0, 0.002, -0.002, 0.001, 0.5])
+    std = np.array([0.01, 0.01, 0.01, 0.01, 5.0])
+    rows = [{"rate_ul_s": x, "p_max_kpa": y, "p_max_std_kpa": s, "cycles_measured": 4,
+             "p_min_kpa": None} for x, y, s in zip(q, p, std)]
+    b, se = threshold_slopes(rows, "rate_ul_s")["p_max"]
+    w = np.sqrt(4) / std  # 1 / standard error of each mean
+    want = np.polyfit(q, p, 1, w=w)[0]
+    assert b == pytest.approx(want, rel=1e-9)
+    assert abs(b - 0.001) < 1e-4
+    unweighted = np.polyfit(q, p, 1)[0]
+    assert abs(unweighted - 0.001) > 3e-3  # what the bad rate does to a fit that ignores it
+    xm = np.sum(w**2 * q) / np.sum(w**2)
+    se_weighted = 1 / np.sqrt(np.sum(w**2 * (q - xm) ** 2))
+    chi2 = np.sum(w**2 * (p - np.polyval(np.polyfit(q, p, 1, w=w), q)) ** 2) / 3
+    assert se == pytest.approx(se_weighted * max(1.0, np.sqrt(chi2)), rel=1e-9)

@@ -116,7 +116,8 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
     try:
         outcome = run_protocol(proto, path, cfg, params, answers=answers,
                                sim_options=sim_options, actuator_meta=meta, notes=notes,
-                               resume=bool(resume_file), **extra)
+                               resume=bool(resume_file),
+                               say=lambda line: click.echo(line, err=True), **extra)
     except Aborted as e:
         click.echo(f"stopped: {e}; {safe_text(e)}; {kept(path, kind)}", err=True)
         sys.exit(EXIT_NO_SOLUTION)
