@@ -337,3 +337,73 @@ def test_cycle_average_spread_is_the_sample_standard_deviation():
     out = cycle_average(v, p, stroke, np.ones(9, int))["loading"]
     assert out["p_kpa"] == pytest.approx([1.2, 2.2, 3.2])
     assert out["p_std_kpa"] == pytest.approx([0.2, 0.2, 0.2])  # ddof = 1 of (x, x+.2, x+.4)
+
+
+@pytest.mark.parametrize("line,needle", [
+    ("1e30,4.0,10", "line 12: volume 1e+30 µL, beyond the 50 mL syringe"),
+    ("100,-600,10", "line 12: pressure -600 kPa, beyond the transducer's span (±500 kPa)"),
+    ("100,4.0,9", "line 12: time 9 s does not follow 9 s"),
+])
+def test_a_csv_value_the_rig_cannot_record_is_refused_in_one_line(tmp_path, line, needle):
+    """One volume of 1e30 µL among a good record once gave exit 0, '(1 cycles)' and p_min
+    0.004 kPa: a value beyond what the rig records (its syringe, its transducer's span, a
+    clock that runs forward) is a wrong unit or junk, refused naming its line."""
+    v, p = record(cycles=2)
+    rows = [f"{a},{b},{i}" for i, (a, b) in enumerate(zip(v, p))]
+    rows[10] = line
+    f = tmp_path / "d.csv"
+    f.write_text("volume_ul,pressure_kpa,time_s\n" + "\n".join(rows) + "\n")
+    p = subprocess.run(CLI + ["analyze", str(f)], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and needle in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and not p.stdout
+
+
+def test_dropped_csv_rows_are_counted(tmp_path):
+    """Empty, text, NaN and infinite cells drop their rows, and the output says how many."""
+    v, p = record(cycles=2)
+    rows = [f"{a},{b}" for a, b in zip(v, p)]
+    for k, bad in ((10, "nan,4"), (20, "x,y"), (30, "inf,3"), (40, ",")):
+        rows[k] = bad
+    f = tmp_path / "d.csv"
+    f.write_text("volume_ul,pressure_kpa\n" + "\n".join(rows) + "\n")
+    q = subprocess.run(CLI + ["analyze", str(f), "--json"], capture_output=True, text=True,
+                       timeout=60)
+    assert q.returncode == 0, q.stderr
+    assert json.loads(q.stdout)["dropped_rows"] == 4
+    assert f"4 of {len(rows)} rows dropped" in q.stderr and "the first on line 12" in q.stderr
+
+
+def test_analyze_says_a_run_is_unfinished(tmp_path):
+    """A run whose writer is still at it (or died) is analysed as far as it goes, and said to
+    be unfinished; a finished one is not."""
+    import shutil
+    import signal
+    import time
+
+    import crash
+
+    out = tmp_path / "r.h5"
+    proc = subprocess.Popen(CLI + ["run", "pv", "--out", str(out), "--yes"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        while proc.poll() is None and (not out.exists() or crash._state(out)[0]
+                                       < crash.ROWS_PRECONDITION + 2000):
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGSTOP)  # still being written, as far as a reader can tell
+        live = tmp_path / "copy.h5"
+        shutil.copy(out, live)
+        q = subprocess.run(CLI + ["analyze", str(out), "--json"], capture_output=True,
+                           text=True, timeout=60)
+        assert q.returncode == 0, q.stderr
+        assert "is unfinished (running: still being written)" in q.stderr
+        assert json.loads(q.stdout)["p_max_kpa"] > 0  # what it holds so far
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    q = subprocess.run(CLI + ["analyze", str(live)], capture_output=True, text=True, timeout=60)
+    assert "is unfinished (running: its writer stopped without closing it" in q.stderr
+    done = tmp_path / "done.h5"
+    assert subprocess.run(CLI + ["run", "pv", "--out", str(done), "--yes", "--cycles", "1"],
+                          capture_output=True).returncode == 0
+    q = subprocess.run(CLI + ["analyze", str(done)], capture_output=True, text=True, timeout=60)
+    assert q.returncode == 0 and "unfinished" not in q.stderr

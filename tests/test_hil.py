@@ -426,10 +426,15 @@ def test_the_simulated_board_answers_like_the_real_firmware(uno):
     PWM, digital outputs, analog reporting, every AccelStepper command, the watchdog, a system
     reset and the boot greeting. Streams (analog and digital reports) compare as sets of
     messages, not by count or timing."""
+    from concurrent.futures import ThreadPoolExecutor
+
     uno.adc(0, 5000)
     uno.pin(5, 1)
-    real = converse(uno.port, SCRIPT, lambda s: slow(uno, s), lambda sp: uno.reset())
-    sim = simulated_replies()
+    with ThreadPoolExecutor(2) as pool:  # the two boards at once: each is mostly listening
+        real = pool.submit(converse, uno.port, SCRIPT, lambda s: slow(uno, s),
+                           lambda sp: uno.reset())
+        sim = pool.submit(simulated_replies)
+        real, sim = real.result(), sim.result()
     modes = {what: mode for what, _, _, mode in SCRIPT}
     differ = []
     for what in real:

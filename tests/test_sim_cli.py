@@ -7,6 +7,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from snapbench.instruments import firmata_codec as fc
 
 
@@ -116,3 +118,49 @@ def test_a_missing_simulated_daq_is_one_line(tmp_path):
                        text=True, timeout=60)
     assert p.returncode == 1 and "no simulated DAQ at /nonexistent/s" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+def _run(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "snapbench.cli", *args], capture_output=True,
+                          text=True, timeout=120, cwd=cwd, stdin=subprocess.DEVNULL)
+
+
+def test_a_rig_file_that_names_no_port_is_refused(tmp_path):
+    """An empty file, or docs/instruments.md's hardware example with its port line removed,
+    would otherwise become the simulated rig and print OK on every line (and `run pv` would
+    complete a whole simulation): both are one line, exit 2, before anything connects."""
+    import re
+
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    doc = (Path(__file__).parent.parent / "docs" / "instruments.md").read_text()
+    toml = re.search(r"```toml\n(.*?)```", doc, re.S).group(1)
+    portless = tmp_path / "bench.toml"
+    portless.write_text("\n".join(line for line in toml.splitlines()
+                                  if not line.startswith("port =")))
+    for rig in (empty, portless):
+        for args in (["rig", "check", "--rig", str(rig)],
+                     ["run", "pv", "--rig", str(rig), "--out", str(tmp_path / "r.h5"), "--yes"]):
+            p = _run(*args)
+            assert p.returncode == 2 and "no [arduino] port" in p.stderr, (args, p.stderr)
+            assert len(p.stderr.strip().splitlines()) == 1 and not p.stdout
+    assert not (tmp_path / "r.h5").exists()
+
+
+@pytest.mark.parametrize("spec", ["pmax=-kPa pmin=4.28kPa", "pmax=13.29kPa pmin=40ebar",
+                                  "pmax=13.29kPa pmin=4.28kPa viscous=0.001.001",
+                                  "pmax=13.29kPa pmin=4.28kPa folds=1e999"])
+def test_sim_actuator_values_are_read_by_the_checked_number_reader(tmp_path, spec):
+    """Values the spec's pattern takes but float() refuses (or makes infinite): one line and
+    exit 2, from the option and from a rig file's [sim] actuator, for `run pv` and for
+    `rig check`, which validates the [sim] section too."""
+    p = _run("run", "pv", "--out", str(tmp_path / "r.h5"), "--yes", "--sim-actuator", spec)
+    assert p.returncode == 2 and "is not a finite number" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and "internal error" not in p.stderr
+    rig = tmp_path / "rig.toml"
+    rig.write_text(f'[arduino]\nport = "sim"\n[sim]\nactuator = "{spec}"\n')
+    for args in (["rig", "check", "--rig", str(rig)],
+                 ["run", "pv", "--rig", str(rig), "--out", str(tmp_path / "r.h5"), "--yes"]):
+        p = _run(*args)
+        assert p.returncode == 2 and "is not a finite number" in p.stderr, (args, p.stderr)
+        assert len(p.stderr.strip().splitlines()) == 1 and not p.stdout
