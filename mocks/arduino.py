@@ -16,7 +16,9 @@ or any Firmata client) talks to it exactly as to a board on /dev/ttyACM0. The bo
 * runs AccelStepper devices at constant speed in the rig's clock (virtual or real) and sends
   ``MOVE_COMPLETE`` with the sign-and-magnitude position when the move's duration has passed;
   a new config re-creates a device (position 0, 1 step/s until a speed is set);
-* has the sketch's host-loss watchdog, in wall time as the chip's millis() is;
+* has the sketch's host-loss watchdog, in wall time as the chip's millis() is (in virtual
+  time it never trips: time passes only while the host advances it, so the host cannot go
+  quiet while the rig goes on);
 * forwards PWM and digital writes to the rig (the valve, a motorised stopcock) and reports key
   contacts and analog inputs from the rig.
 
@@ -470,6 +472,8 @@ class SimArduino:
         every stepper stops (each reports its position), every PWM output goes to 0, a note
         says so, and it disarms."""
         st = self.state
+        if getattr(self.clock, "virtual", False):
+            return  # in virtual time the host is the clock: nothing passes while it is gone
         if not st.watchdog_ms or (time.monotonic() - st.heard_at) * 1000 <= st.watchdog_ms:
             return
         st.watchdog_ms = 0

@@ -191,6 +191,23 @@ def test_key_contacts_see_a_press_and_a_release(uno):
         link.close()
 
 
+def test_contacts_against_the_pull_ups_read_pressed_when_closed(uno):
+    """keys.pullup: the board's pull-ups hold an open contact high and a closed one pulls its
+    pin to GND; the driver reads the closed one as pressed."""
+    link = link_to(uno)
+    try:
+        keys = KeyContacts(link, KeysConfig(pullup=True), RealClock())
+        assert not any(keys.pressed().values())  # every pin floats high: nothing pressed
+        uno.pin(8, 0)  # C5's contact closes
+        time.sleep(slow(uno, 0.1))
+        assert [k for k, v in keys.pressed().items() if v] == ["C5"]
+        uno.pin(8, 1)  # open again: the pull-up's level (simavr keeps a pin's last level)
+        time.sleep(slow(uno, 0.1))
+        assert not any(keys.pressed().values())
+    finally:
+        link.close()
+
+
 def _rig_file(tmp_path: Path, port: str, daq: str) -> Path:
     rig = tmp_path / "uno.toml"
     rig.write_text(textwrap.dedent(f"""\

@@ -6,7 +6,8 @@
  *
  * prints "pty /dev/pts/N" once the chip runs, then answers one line per command:
  *
- *   pin P L            drive Arduino pin P (0-19; 14-19 are A0-A5) to level L (0/1; -1 lets go)
+ *   pin P L            drive Arduino pin P (0-19; 14-19 are A0-A5) to level L (0/1; -1 stops
+ *                      holding it there, though simavr keeps the pin's last level)
  *   adc C MV           put MV millivolts on analog input C (0-5)
  *   follow C P MV      analog input C follows pin P's PWM duty: MV at 100 % (0: stop)
  *   watch S D          count pulses on step pin S with direction pin D (default 2 3)
