@@ -208,10 +208,10 @@ class FirmataLink:
     def problem(self) -> tuple[str, str] | None:
         """Why the link cannot be used, as (what happened, what to check), or None."""
         if self.tripped is not None:
-            return (f"the board's host-loss watchdog stopped the pump and vented the valve "
-                    f"(\"{self.tripped}\")",
+            return (f"the board's host-loss watchdog stopped the pump and turned its PWM "
+                    f"outputs off (\"{self.tripped}\")",
                     "what kept this computer from writing to the board for that long (a hung "
-                    "or suspended process); the rig is safe; reconnect to go on")
+                    "or suspended process); reconnect to go on")
         sp = getattr(self.board, "sp", None)
         thread = getattr(self.board, "samplerThread", None)
         if not (sp is not None and sp.is_open and not self.closed

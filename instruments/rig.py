@@ -64,8 +64,9 @@ class Rig:
             self.pump.stop()
         with contextlib.suppress(Exception):
             self.valve.vent()
-        state = {"pump": "stopped" if self.link.alive() and not self.pump.moving else "unknown",
-                 "valve_kpa": None}
+        # a board whose watchdog tripped has stopped the stepper itself
+        stopped = (self.link.alive() and not self.pump.moving) or self.link.tripped is not None
+        state = {"pump": "stopped" if stopped else "unknown", "valve_kpa": None}
         with contextlib.suppress(Exception):
             if self.link.alive():
                 self.clock.sleep(0.2)  # the line takes a moment to empty

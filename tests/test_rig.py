@@ -384,3 +384,20 @@ def test_a_default_run_carries_the_mains_pickup_of_the_paper_rig():
         samples = rig.stroke(200.0, 50.0)
     spread = np.median([s.p_std_kpa for s in samples])
     assert spread == pytest.approx(np.sqrt(0.5**2 / 2 + 0.05**2), rel=0.1)
+
+
+def test_a_tripped_watchdog_stops_the_run_with_its_own_reason():
+    """The board's note that its watchdog stopped the pump and turned its PWM off (this
+    computer went quiet too long): the next step of a stroke fails with that reason, not as
+    a lost link, and the rig reads as safe with the pump stopped."""
+    from snapbench.mocks import firmware as fw
+
+    with rig_with() as rig:
+        prime(rig)
+        note = fw.string_data(fw.WATCHDOG_NOTE)
+        rig.link._on_string(*note[2:-1])  # as pyfirmata2 hands a STRING_DATA body over
+        with pytest.raises(InstrumentError) as e:
+            rig.stroke(100.0, 50.0)
+        assert "host-loss watchdog stopped the pump and turned its PWM outputs off" in str(e.value)
+        assert "serial link" not in str(e.value)
+        assert rig.safe()["pump"] == "stopped"
