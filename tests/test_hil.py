@@ -335,9 +335,10 @@ def _u(*b) -> bytes:
 
 S = fc.sysex
 ACC = fc.ACCELSTEPPER
-# (what, bytes in, how long to listen in chip seconds, compare: "exact"; as a "set" of
-# messages (a stream); "timed": a stepper report without its position, which depends on when
-# the board acted)
+# (what, bytes in, how long to listen in chip seconds, compare: "exact"; "set:GROUP": the
+# messages of a stream, as one set over the steps of its group (a report sent as the stream
+# is stopped may land in either step); "timed": a stepper report without its position, which
+# depends on when the board acted)
 SCRIPT = [
     ("protocol version", _u(0xF9), 0.15, "exact"),
     ("firmware report", _u(0xF0, 0x79, 0xF7), 0.15, "exact"),
@@ -352,18 +353,18 @@ SCRIPT = [
     ("unknown sysex", _u(0xF0, 0x0F, 1, 2, 0xF7), 0.15, "exact"),
     ("key pin input", _u(0xF4, 5, 0) + _u(0xF0, 0x6D, 5, 0xF7), 0.15, "exact"),
     ("report port 0", _u(0xD0, 1), 0.15, "exact"),
-    ("pull-up pin 6", _u(0xF4, 6, 0x0B) + _u(0xF0, 0x6D, 6, 0xF7), 0.2, "set"),
-    ("port 0 off", _u(0xD0, 0), 0.15, "exact"),
+    ("pull-up pin 6", _u(0xF4, 6, 0x0B) + _u(0xF0, 0x6D, 6, 0xF7), 0.2, "set:port"),
+    ("port 0 off", _u(0xD0, 0), 0.15, "set:port"),
     ("pwm pin 9", _u(0xF4, 9, 3) + _u(0xE9, 0x40, 1) + _u(0xF0, 0x6D, 9, 0xF7), 0.15, "exact"),
     ("extended analog", _u(0xF0, 0x6F, 9, 0x10, 0, 0xF7) + _u(0xF0, 0x6D, 9, 0xF7), 0.15,
      "exact"),
     ("digital out pin 12", _u(0xF4, 12, 1) + _u(0x91, 0x10, 0) + _u(0xF0, 0x6D, 12, 0xF7), 0.15,
      "exact"),
     ("set pin value", _u(0xF5, 12, 0) + _u(0xF0, 0x6D, 12, 0xF7), 0.15, "exact"),
-    ("analog mode A0", _u(0xF4, 14, 2), 0.2, "set"),
-    ("analog A0 off", _u(0xC0, 0), 0.15, "set"),
-    ("analog A0 on", _u(0xC0, 1), 0.1, "set"),
-    ("analog A0 off again", _u(0xC0, 0), 0.15, "set"),
+    ("analog mode A0", _u(0xF4, 14, 2), 0.2, "set:a0"),
+    ("analog A0 off", _u(0xC0, 0), 0.15, "set:a0"),
+    ("analog A0 on", _u(0xC0, 1), 0.1, "set:a0-again"),
+    ("analog A0 off again", _u(0xC0, 0), 0.15, "set:a0-again"),
     ("stepper config", S(ACC, fc.stepper_config(0, 2, 3)) + _u(0xF0, 0x6D, 2, 0xF7), 0.15,
      "exact"),
     ("stepper step", S(ACC, fc.stepper_speed(0, 100.0)) + S(ACC, fc.stepper_step(0, 10)), 0.4,
@@ -453,11 +454,15 @@ def test_the_simulated_board_answers_like_the_real_firmware(uno):
         sim = pool.submit(simulated_replies)
         real, sim = real.result(), sim.result()
     modes = {what: mode for what, _, _, mode in SCRIPT}
+    for both in (real, sim):  # a stream's steps as one
+        for what, mode in modes.items():
+            if mode.startswith("set:"):
+                both[mode] = both.get(mode, []) + both.pop(what)
     differ = []
     for what in real:
         a, b = real[what], sim[what]
-        mode = modes.get(what, "exact")
-        if mode == "set":
+        mode = what if what.startswith("set:") else modes.get(what, "exact")
+        if mode.startswith("set:"):
             a, b = sorted(set(a)), sorted(set(b))
         elif mode == "timed":
             a, b = ([m[:4] if m[:2] == b"\xf0\x62" else m for m in x] for x in (a, b))
