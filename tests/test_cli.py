@@ -262,3 +262,29 @@ def test_a_voice_of_a_multi_track_midi_file(tmp_path):
     assert rc == 2 and "no track 7: the file has tracks 0-2" in err
     rc, _, err = run("design", "sequence", "--notes", "A4 B4", "--track", "1")
     assert rc == 2 and "pick a voice of a --midi file" in err
+
+
+@pytest.mark.parametrize("command", [["demo", "--out", "D"], ["run", "piano", "--out", "p.h5",
+                                                                "--yes"]])
+def test_demo_and_run_piano_pick_a_midi_voice_too(tmp_path, command):
+    """The same --track and --channel as `design sequence`: a file with several voices and
+    none picked is refused, listing them, before anything is designed, built or played."""
+    import mido
+
+    mid = mido.MidiFile(type=1)
+    for channel, notes in ((0, (67, 69, 67, 71)), (1, (43, 43))):
+        tr = mido.MidiTrack()
+        for n in notes:
+            tr += [mido.Message("note_on", note=n, velocity=64, time=0, channel=channel),
+                   mido.Message("note_off", note=n, velocity=0, time=480, channel=channel)]
+        mid.tracks.append(tr)
+    mid.save(tmp_path / "two.mid")
+    p = subprocess.run([sys.executable, "-m", "snapbench.cli", *command, "--midi", "two.mid"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert p.returncode == 2 and "2 voices" in p.stderr and "--track" in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["two.mid"]
+    p = subprocess.run([sys.executable, "-m", "snapbench.cli", *command, "--midi", "two.mid",
+                        "--track", "9"], capture_output=True, text=True, timeout=120,
+                       cwd=tmp_path)
+    assert p.returncode == 2 and "no track 9: the file has tracks 0-1" in p.stderr
