@@ -20,10 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SUMMARY_FIELDS = {
-    "cycle": "i8", "t_s": "f8", "peak_kpa": "f4", "trough_kpa": "f4", "high_kpa": "f4",
-    "low_kpa": "f4", "rise_s": "f4", "fall_s": "f4", "reached": "i1",
-}
+from ..records.runfile import SUMMARY_FIELDS
+
 SUMMARY_DTYPE = np.dtype([(k, v) for k, v in SUMMARY_FIELDS.items()])
 
 

@@ -181,7 +181,7 @@ def load_record(path: str | Path, *, salvage: bool = False) -> dict:
         raise ImportError_(f"{path}: no such file")
     suffix = path.suffix.lower()
     if suffix in (".h5", ".hdf5"):
-        from ..protocols.runfile import read
+        from ..records.runfile import read
 
         return record_of_run(read(path), path, salvage=salvage)
     if suffix == ".csv" or suffix == ".txt":
@@ -192,7 +192,7 @@ def load_record(path: str | Path, *, salvage: bool = False) -> dict:
 
 
 def record_of_run(run, path, *, salvage: bool = False) -> dict:
-    """The measurement of a run file already read (:class:`protocols.runfile.Run`) as a
+    """The measurement of a run file already read (:class:`records.runfile.Run`) as a
     record, with the same damage rule as :func:`load_record`."""
     m = run.measurement()
     if run.damage and not salvage:
@@ -204,3 +204,29 @@ def record_of_run(run, path, *, salvage: bool = False) -> dict:
     if run.damage:
         rec["note"] = f"{path} is damaged: {run.damage}; analysed what can be trusted"
     return rec
+
+
+def import_record(path: str | Path, rec: dict, *, source: str) -> Path:
+    """Write an imported record (kPa, µL, s) as a complete run file, strokes numbered by the
+    direction the volume runs."""
+    from ..records.runfile import RunWriter
+    from .thresholds import clean, split_strokes
+
+    v, p, t = clean(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"))
+    if t is None:
+        t = np.arange(v.size, dtype=float)
+    stroke = np.zeros(v.size, int)
+    direction = np.zeros(v.size, int)
+    for i, s in enumerate(split_strokes(v, p, min_points=2)):
+        sl = slice(s.start, s.start + s.volume_ul.size)
+        stroke[sl] = i
+        direction[sl] = 1 if s.direction == "loading" else -1
+    w = RunWriter(path, protocol="import", parameters={"source": source}, rig={},
+                  notes=f"imported from {source}", extra_attrs={"params": json.dumps(
+                      rec.get("params", {}), default=str)})
+    w.append({"t_s": t, "volume_ul": v, "p_kpa": p, "p_std_kpa": np.zeros(v.size),
+              "count": np.ones(v.size, int), "cycle": stroke // 2, "stroke": stroke,
+              "direction": direction, "phase": np.zeros(v.size, int)})
+    w.seal(float(t[-1]) if t.size else 0.0, {"phase": "imported"})
+    w.close("complete")
+    return Path(path)

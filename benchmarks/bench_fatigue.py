@@ -25,7 +25,7 @@ from pathlib import Path
 from snapbench.analysis.fatigue import Trapezoid
 from snapbench.instruments.config import builtin_sim
 from snapbench.instruments.rig import open_rig
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 
 def host_timed(cycles: int) -> float:

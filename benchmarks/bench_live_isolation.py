@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from snapbench.instruments.config import builtin_sim  # noqa: E402
 from snapbench.mocks import daqmx  # noqa: E402
 from snapbench.live.launch import start  # noqa: E402
-from snapbench.protocols import runfile  # noqa: E402
+from snapbench.records import runfile  # noqa: E402
 from snapbench.protocols.engine import Answers  # noqa: E402
 from snapbench.protocols.pv import PVParams  # noqa: E402
 from snapbench.protocols.runner import run_pv  # noqa: E402

@@ -32,7 +32,7 @@ from ..errors import InputError, read_text, untrusted
 from ..instruments.base import InstrumentError
 from ..instruments.transducer import LOG_RATE_HZ
 
-from .runfile import RunWriter
+from ..records.runfile import RunWriter
 
 
 # --- messages --------------------------------------------------------------------------------

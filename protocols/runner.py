@@ -13,7 +13,8 @@ from ..errors import InputError
 from ..instruments.config import RigConfig
 from ..instruments.rig import open_rig
 
-from . import registry, runfile
+from ..records import runfile
+from . import registry
 from .engine import Answers, Engine, Limits
 from .pv import PVParams
 

@@ -26,7 +26,8 @@ def draw_figures(doc: dict, chart, folder: Path) -> dict:
     from .analysis.figures import pv_family_figure
     from .design.demonstrator import allowed
     from .design.figures import plot_chart, plot_preisach, plot_yield
-    from .protocols import registry, runfile
+    from .protocols import registry
+    from .records import runfile
 
     folder = Path(folder)
     out: dict = {}

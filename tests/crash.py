@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 ROWS_PRECONDITION = 8064  # 7 preconditioning cycles of 2 x 576 steps on the default sim

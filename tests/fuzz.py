@@ -102,7 +102,7 @@ def _study() -> bytes:
 
 def _run_file(folder: Path) -> bytes:
     from snapbench.analysis.importers import read_csv
-    from snapbench.protocols.runfile import import_record
+    from snapbench.analysis.importers import import_record
 
     csv = folder / "seed.csv"
     csv.write_bytes(_csv())

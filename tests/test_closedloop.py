@@ -435,7 +435,7 @@ def test_a_killed_characterisation_resumes_with_the_built_actuator(tmp_path, dem
     import random
 
     from crash import run_until
-    from snapbench.protocols import runfile
+    from snapbench.records import runfile
 
     seed = int(os.environ.get("SNAPBENCH_KILL_SEED") or int.from_bytes(os.urandom(4), "little"))
     rng = random.Random(seed)

@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 import pytest
 
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 DRIFT = -2e-5

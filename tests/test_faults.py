@@ -11,7 +11,7 @@ import crash
 import numpy as np
 import pytest
 
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 

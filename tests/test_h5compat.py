@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 import crash
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 REPO = Path(__file__).resolve().parent.parent
@@ -25,7 +25,7 @@ FOLLOWER = Path(__file__).resolve().parent / "hil" / "swmr_follow.c"
 TOOLS = shutil.which("h5dump") and shutil.which("h5ls")
 needs_tools = pytest.mark.skipif(not TOOLS, reason="HDF5 1.10 tools: apt-get install hdf5-tools")
 # what an earlier snapbench did: the newest encodings of whichever HDF5 h5py bundles
-OLD_WRITER = ("import sys, snapbench.protocols.runfile as rf; rf.LIBVER = 'latest'; "
+OLD_WRITER = ("import sys, snapbench.records.runfile as rf; rf.LIBVER = 'latest'; "
               "from snapbench.cli import main; main(sys.argv[1:])")
 
 

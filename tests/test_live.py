@@ -19,7 +19,7 @@ from snapbench.instruments.config import builtin_sim  # noqa: E402
 from snapbench.live.decimate import Series, peak_decimate  # noqa: E402
 from snapbench.live.feed import FeedReader, FeedWriter  # noqa: E402
 from snapbench.live.sources import FileSource, LiveSource  # noqa: E402
-from snapbench.protocols import runfile  # noqa: E402
+from snapbench.records import runfile  # noqa: E402
 from snapbench.protocols.engine import Answers  # noqa: E402
 from snapbench.protocols.pv import PVParams  # noqa: E402
 from snapbench.protocols.runner import run_pv  # noqa: E402
@@ -330,7 +330,7 @@ def test_viewer_follows_a_run_another_process_is_writing(qtbot, tmp_path):
     go = tmp_path / "go"
     script = f"""
 import time, numpy as np, os
-from snapbench.protocols.runfile import RunWriter
+from snapbench.records.runfile import RunWriter
 w = RunWriter({str(path)!r}, protocol="pv", parameters={{}}, rig={{}}, calibration={{}},
               actuator={{}}, notes="")
 open({str(go)!r}, "w").close()

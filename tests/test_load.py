@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 TRUTH = 2.0  # kPa/N: 1000 x 0.002 mm/µL

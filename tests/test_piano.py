@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from snapbench.design.sequence.melodies import BUILTIN
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 PIANO = {"G4": (9.0, 3.6), "A4": (12.0, 5.6), "D4": (16.8, 1.5), "B4": (20.8, 7.6),

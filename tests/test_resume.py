@@ -13,7 +13,7 @@ import pytest
 
 from crash import CLI, ROWS_PRECONDITION, random_moments, run_until, trial
 from snapbench.mocks.physics import ActuatorModel, synthetic_curve
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 
 @pytest.fixture(scope="module")

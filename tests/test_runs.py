@@ -13,7 +13,7 @@ import pytest
 
 from snapbench.instruments.config import builtin_sim
 from snapbench.mocks.physics import ActuatorModel, synthetic_curve
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 from snapbench.protocols.engine import Answers
 from snapbench.protocols.pv import PVParams
 from snapbench.protocols.runner import run_pv

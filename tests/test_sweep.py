@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-from snapbench.protocols import runfile
+from snapbench.records import runfile
 
 CLI = [sys.executable, "-m", "snapbench.cli"]
 SMALL = ["--flows", "16,30,50,70,90", "--cycles", "2", "--volume", "600"]

@@ -16,9 +16,9 @@ from .common import SHOW, BadInput, JSON, cli, print_analysis, writable_file
 @click.option("--overwrite", is_flag=True, help="Replace an existing run file.")
 def import_cmd(path, out, overwrite):
     """Turn a CSV (units in the header) or a simulation JSON into a run file, then analyse it."""
-    from ..analysis.importers import ImportError_, load_record
+    from ..analysis.importers import ImportError_, import_record, load_record
     from ..analysis.thresholds import AnalysisError
-    from ..protocols.runfile import RunFileError, import_record
+    from ..records.runfile import RunFileError
 
     writable_file(out, "--out", (".h5", ".hdf5"))
     if os.path.exists(out) and not overwrite:
@@ -27,7 +27,7 @@ def import_cmd(path, out, overwrite):
         rec = load_record(path)
         import_record(out, rec, source=str(path))
         from ..protocols.runner import analyze_run
-        from ..protocols.runfile import write_analysis
+        from ..records.runfile import write_analysis
 
         res = analyze_run(out)
         write_analysis(out, res)
@@ -54,7 +54,7 @@ def analyze_cmd(paths, events, salvage, as_json):
     from ..analysis.cycles import over_actuators
     from ..analysis.importers import ImportError_, load_record, record_of_run
     from ..analysis.thresholds import AnalysisError, analyze
-    from ..protocols.runfile import RunFileError
+    from ..records.runfile import RunFileError
 
     runs = [_run_of(p) for p in paths]
     other = [(p, r) for p, r in zip(paths, runs)
@@ -104,7 +104,7 @@ def _say_if_unfinished(path: str, run) -> None:
     (on stderr: --json output stays one object)."""
     if run is None or run.finished:
         return
-    from ..protocols.runfile import LockFile
+    from ..records.runfile import LockFile
 
     why = {"running": ("still being written" if LockFile(path).held_by_live_process()
                        else "its writer stopped without closing it (a crash): resume it"),
@@ -115,7 +115,7 @@ def _say_if_unfinished(path: str, run) -> None:
 
 def _run_of(path: str):
     """A run file (.h5), read once; None for other files (their readers take the path)."""
-    from ..protocols.runfile import RunFileError, read
+    from ..records.runfile import RunFileError, read
 
     if not path.lower().endswith((".h5", ".hdf5")) or not os.path.exists(path):
         return None
@@ -161,7 +161,7 @@ def figure_cmd(path, out, salvage):
     Fig. 4F for a piano performance. The analysis is made afresh from the record."""
     from ..analysis.thresholds import AnalysisError
     from ..protocols import registry
-    from ..protocols.runfile import RunFileError, read
+    from ..records.runfile import RunFileError, read
 
     writable_file(out, "--out", (".png", ".svg"))
     if not os.path.exists(path):

@@ -270,7 +270,7 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
 
 def _export_midi(path, echo: bool = True) -> Path:
     from ..design.sequence.melodies import write_performance
-    from ..protocols import runfile
+    from ..records import runfile
     from ..protocols.piano import key_events
 
     mid = Path(path).with_suffix(".mid")

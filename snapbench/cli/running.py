@@ -161,7 +161,7 @@ def safe_text(e: BaseException) -> str:
 
 def interrupted(path, e: BaseException, kind: str = "pv") -> str:
     """What a Ctrl-C left behind, said as it is."""
-    from ..protocols import runfile
+    from ..records import runfile
 
     try:
         run = runfile.read(path)

@@ -20,7 +20,7 @@ def runs_rewrite(paths):
     wrote with the newest encodings of the HDF5 its h5py bundled, which 1.10 cannot read.
     Every row, seal and attribute is kept as stored; the original stays beside it as
     RUN.orig.h5. A run still being written, or crashed, is refused: its resume rewrites it."""
-    from ..protocols.runfile import RunFileError, rewrite
+    from ..records.runfile import RunFileError, rewrite
 
     for path in paths:
         try:

@@ -13,7 +13,8 @@ import h5py
 import numpy as np
 
 from ..errors import InputError
-from ..protocols import registry, runfile
+from ..protocols import registry
+from ..records import runfile
 
 from .feed import FeedReader
 

@@ -43,7 +43,6 @@ import h5py
 import numpy as np
 
 from .. import __version__
-from ..analysis.fatigue import SUMMARY_FIELDS
 from ..errors import InputError, bounded, one_line
 
 FORMAT = "snapbench-run"
@@ -55,6 +54,11 @@ SAMPLE_FIELDS = {
 }
 SAMPLE_DTYPE = np.dtype([(k, v) for k, v in SAMPLE_FIELDS.items()])
 EVENT_DTYPE = np.dtype([("t_s", "f8"), ("kind", "S16"), ("data", "S512"), ("attempt", "i1")])
+# one row per loading cycle of a fatigue campaign (analysis/fatigue.py computes them)
+SUMMARY_FIELDS = {
+    "cycle": "i8", "t_s": "f8", "peak_kpa": "f4", "trough_kpa": "f4", "high_kpa": "f4",
+    "low_kpa": "f4", "rise_s": "f4", "fall_s": "f4", "reached": "i1",
+}
 CYCLE_FIELDS = {**SUMMARY_FIELDS, "attempt": "i1"}
 CYCLE_DTYPE = np.dtype([(k, v) for k, v in CYCLE_FIELDS.items()])
 SEAL_DTYPE = np.dtype([("t_s", "f8"), ("wall_s", "f8"), ("samples", "i8"), ("events", "i8"),
@@ -898,31 +902,6 @@ def recover(path: str | Path) -> Path:
 
     The same rewrite as a resume's first step (:func:`rebase`), without continuing it."""
     rebase(path)
-    return Path(path)
-
-
-def import_record(path: str | Path, rec: dict, *, source: str) -> Path:
-    """Write an imported record (kPa, µL, s) as a complete run file, strokes numbered by the
-    direction the volume runs."""
-    from ..analysis.thresholds import clean, split_strokes
-
-    v, p, t = clean(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"))
-    if t is None:
-        t = np.arange(v.size, dtype=float)
-    stroke = np.zeros(v.size, int)
-    direction = np.zeros(v.size, int)
-    for i, s in enumerate(split_strokes(v, p, min_points=2)):
-        sl = slice(s.start, s.start + s.volume_ul.size)
-        stroke[sl] = i
-        direction[sl] = 1 if s.direction == "loading" else -1
-    w = RunWriter(path, protocol="import", parameters={"source": source}, rig={},
-                  notes=f"imported from {source}", extra_attrs={"params": json.dumps(
-                      rec.get("params", {}), default=str)})
-    w.append({"t_s": t, "volume_ul": v, "p_kpa": p, "p_std_kpa": np.zeros(v.size),
-              "count": np.ones(v.size, int), "cycle": stroke // 2, "stroke": stroke,
-              "direction": direction, "phase": np.zeros(v.size, int)})
-    w.seal(float(t[-1]) if t.size else 0.0, {"phase": "imported"})
-    w.close("complete")
     return Path(path)
 
 
