@@ -13,14 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, read_text, untrusted
+from ..units import PRESSURE_UNITS
 
 
 class ImportError_(InputError):
     """A file that cannot be read as a PV record (bad columns, units, values)."""
 
 
-PRESSURE_UNITS = {"kpa": 1.0, "pa": 1e-3, "mpa": 1e3, "bar": 100.0, "mbar": 0.1, "psi": 6.894757,
-                  "hpa": 0.1}
 VOLUME_UNITS = {"ul": 1.0, "µl": 1.0, "mm3": 1.0, "ml": 1000.0, "cm3": 1000.0, "l": 1e6, "m3": 1e9,
                 "nl": 1e-3}
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0}

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..records.actuators import MATERIALS  # noqa: F401 - nominal G, kPa (S4.4)
 
-MATERIALS = {"pdms": 701.0, "dragon-skin-30": 262.0}  # initial shear modulus G, kPa (S4.4)
 
 TABLE_S5 = {  # note: (theta_s deg, t_s/r_o), the paper's piano actuators
     "D4": (52.9, 0.094), "G4": (39.7, 0.079), "A4": (40.0, 0.102),

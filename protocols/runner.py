@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -12,6 +13,7 @@ from .. import __version__
 from ..errors import InputError
 from ..instruments.config import RigConfig
 from ..instruments.rig import open_rig
+from ..records.actuators import described
 
 from ..records import runfile
 from . import registry
@@ -87,6 +89,7 @@ def run_pv(out: str | Path, config: RigConfig, params: PVParams, **kw) -> RunOut
 
 def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: Answers,
                  sim_options: dict | None = None, actuator_meta: dict | None = None,
+                 simulated_meta: dict | None = None, operator: str | None = None,
                  notes: str = "", resume: bool = False, progress: bool = True,
                  sinks=(), controls=(), say=None) -> RunOutcome:
     """Run ``proto`` (a :class:`registry.Protocol`) on the configured rig into ``out``;
@@ -100,6 +103,9 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
     history the file records. A finished run is not run again (``already_finished``).
 
     ``say(line)``, once the rig is connected: which of its instruments are simulations.
+    ``actuator_meta``: the run file's ``actuator`` record (what the bench knows);
+    ``simulated_meta``: its ``simulated`` attribute (a simulated actuator's truth, the
+    simulated rig only); ``operator``: who ran it.
     """
     out = Path(out)
     lock = runfile.LockFile(out)
@@ -154,10 +160,13 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                 calib = {"transducer_gain_kpa_per_v": config.transducer.gain_kpa_per_v,
                          "transducer_offset_v": config.transducer.offset_v,
                          "pump_ul_per_step": config.pump.ul_per_step}
+                extra = {"operator": operator or "unknown"}
+                if simulated_meta:
+                    extra["simulated"] = json.dumps(simulated_meta, default=str)
                 writer = runfile.RunWriter(out, protocol=proto.name,
                                            parameters=params.as_dict(), rig=config.snapshot(),
                                            calibration=calib, actuator=actuator_meta or {},
-                                           notes=notes)
+                                           notes=notes, extra_attrs=extra)
             try:
                 writer.event(rig.clock.now(), "attempt", attempt=writer.attempt,
                              checkpoint=checkpoint or {}, software=__version__)
@@ -168,6 +177,7 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                                 sinks=[bar, *sinks], controls=controls,
                                 complete_status="resumed" if writer.attempt else "complete")
                 engine.emit({"type": "run", "t_s": rig.clock.now(), "protocol": proto.name,
+                             "actuator": described(writer.f.attrs.get("actuator", "{}")),
                              "title": proto.title, "params": params.as_dict(),
                              "steps": steps, "ul_per_step": config.pump.ul_per_step,
                              "path": str(out), "attempt": writer.attempt})
@@ -191,16 +201,19 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
 
 
 def _stored_actuator(run):
-    """The simulated actuator a run file says it began with, or None."""
-    import json
-
+    """The simulated actuator a run file says it began with, or None: the ``simulated``
+    attribute's curve (an older file kept it in ``actuator.simulated``)."""
     from ..mocks.rig import actuator_from_keys
 
-    try:
-        meta = json.loads(run.attrs.get("actuator", "{}"))
-    except ValueError:
-        return None
-    kw = meta.get("simulated") if isinstance(meta, dict) else None
+    kw = None
+    for attr, key in (("simulated", "curve"), ("actuator", "simulated")):
+        try:
+            meta = json.loads(run.attrs.get(attr, "{}"))
+        except ValueError:
+            continue
+        kw = meta.get(key) if isinstance(meta, dict) else None
+        if kw is not None:
+            break
     return None if kw is None else actuator_from_keys(kw)
 
 

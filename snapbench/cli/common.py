@@ -73,31 +73,26 @@ def cli() -> None:
 
 
 
-LENGTH_UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "µm": 1e-3}
-
-
 def quantity(text: str, name: str, units: dict, default: str, example: str) -> float:
     """A number with an optional unit from ``units`` (factors to the default unit)."""
-    import re
+    from ..units import quantity as read
 
-    m = re.fullmatch(r"\s*([-+0-9.eE]+)\s*([^\s0-9.+-]*)\s*", text or "")
-    unit = (m.group(2) if m else "").lower() or default
-    if not m or unit not in units:
-        raise BadInput(f"{name} {text!r}: give a value such as {example}")
     try:
-        return read_number(m.group(1), f"{name} {text!r}", example=example) * units[unit]
+        return read(text, name, units, default, example)
     except InputError as e:
         raise BadInput(str(e)) from None
 
 
 def pressure_kpa(text: str, name: str, *, positive: bool = False) -> float:
-    from ..analysis.importers import PRESSURE_UNITS
+    from ..units import PRESSURE_UNITS
 
     return checked(quantity(text, name, PRESSURE_UNITS, "kpa", "262kPa, 0.7MPa or 2bar"),
                     name, text, positive)
 
 
 def length_mm(text: str, name: str, *, positive: bool = True) -> float:
+    from ..units import LENGTH_UNITS
+
     return checked(quantity(text, name, LENGTH_UNITS, "mm", "10mm, 1cm or 0.01m"), name,
                     text, positive)
 

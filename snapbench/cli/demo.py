@@ -29,39 +29,13 @@ def _percent(text: str, name: str) -> float:
 
 
 def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_kpa: float):
-    """A built actuator's PV curve: its thresholds, and the isochoric snap volumes and the
-    volumes at p_max and p_min the chart gives at its geometry (µL); the path between them is
-    :func:`..mocks.physics.synthetic_curve`'s S-curve, so that only what the chart knows is
-    taken from it. Returns (the curve's keys for :func:`..mocks.physics.synthetic_curve`, the
-    PV run's volume in µL)."""
-    import numpy as np
+    """A built actuator's simulated PV curve (:func:`..mocks.worlds.curve_keys`: its true
+    thresholds, the chart's volumes at its geometry) and the PV run's stroke (µL)."""
+    from ..mocks.worlds import curve_keys
+    from .running import pv_volume
 
-    from ..mocks.physics import synthetic_curve
-
-    ro3 = ro_mm ** 3  # mm^3 = µL
-    q = {k: float(chart.value(k, theta, ts)) * ro3 for k in ("dv", "dv_min", "v_pmax", "v_pmin")}
-    up = q["dv"]
-    down = q["dv_min"] if 0 < q["dv_min"] < 0.9 * up else 0.6 * up
-    # where the chart's volumes break the S-curve's order (a shell whose p_min lies past its
-    # inflation snap), keep them inside it: the thresholds are what the performance uses
-    v_pmin = min(max(q["v_pmin"], down + 0.2 * (up - down)), up - 0.2 * (up - down))
-    v_pmax = min(q["v_pmax"], 0.9 * up)
-    # past the snap the everted shell stiffens back to p_max by twice the snap volume: the
-    # scale of Fig. 2A's, whatever the actuator's size
-    p_after = p_min + 0.45 * (p_max * (up / v_pmax) * np.exp(1 - up / v_pmax) - p_min)
-    keys = {k: float(v) for k, v in dict(
-        p_max=p_max, p_min=p_min, v_pmax=v_pmax, v_up=up, v_pmin=v_pmin, v_down=down,
-        v_end=2.5 * up, slope_up=max(p_max - p_after, 0.0) / up).items()}
-    curve = synthetic_curve(**keys)
-    # the PV run goes 30 % past the snap, less where its preconditioning (50 % beyond the
-    # range) would take the everted shell near the rig's 60 kPa ceiling
-    v, p, _ = curve.branch_arrays(curve.n_branches - 1)
-    over = v[(v > up) & (p > 0.85 * ceiling_kpa)]
-    volume = min(1.3 * up, (over[0] if over.size else np.inf) / 1.5)
-    if volume < 1.05 * up:
-        raise BadInput(f"an actuator with p_max {p_max:.1f} kPa cannot be characterised past "
-                       f"its snap below the rig's {ceiling_kpa:g} kPa ceiling")
-    return keys, float(np.floor(volume))
+    keys = curve_keys(chart, theta, ts, ro_mm, p_max, p_min)
+    return keys, pv_volume(keys, ceiling_kpa)
 
 
 def _cautions(chart, a) -> list[str]:
@@ -285,14 +259,22 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     # 4. characterisation
     from .run_piano import characterise_sim
 
+    from ..records.actuators import RI_OVER_RO, Actuator
+
     perf = out / "piano.h5"
+    # what the bench knows of each casting: the designed geometry, the material, the batch
+    records = {a.name: Actuator(id=f"demo-{a.name}", theta_s_deg=a.theta_deg,
+                                t_s_mm=a.ts_over_ro * ro, r_o_mm=ro, r_i_mm=RI_OVER_RO * ro,
+                                material=material, batch=f"demo-{seed}").to_json() for a in acts}
     th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, overwrite,
-                                meta={n: {"built": t} for n, t in truth.items()})
+                                actuators=records,
+                                simulated={n: {"built": t} for n, t in truth.items()})
     lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
     if lost:
         _stop(report, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
               "p_max or p_min (their run files say more)")
-    doc["actuators"] = [{"name": a.name, "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
+    doc["actuators"] = [{"name": a.name, "record": records[a.name],
+                         "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
                          "p_max_kpa_design": a.p_max_kpa, "p_min_kpa_design": a.p_min_kpa,
                          "p_max_kpa_true": truth[a.name]["p_max"],
                          "p_min_kpa_true": truth[a.name]["p_min"],
@@ -363,12 +345,14 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
         say(f"step 5/{STEPS} (performance): refused: {e}; the valve has not moved")
         return None
     params = piano_params(notes, th, sig, levels, s_max, s_min, step_s, play_gap)
-    options, meta = sim_setup(cfg, None, ())
+    options, simulated = sim_setup(cfg, None, ())
     outcome = run_protocol(registry.get("piano"), perf, cfg, params,
                            answers=Answers(yes=True), progress=False,
                            sim_options={**options, "line_actuators": line},
-                           actuator_meta={**meta, "piano": {n: [r["p_max_kpa"], r["p_min_kpa"]]
-                                                            for n, r in th.items()}})
+                           actuator_meta={"id": "demo piano", "notes": {
+                               a["name"]: a["record"] for a in report["doc"]["actuators"]}},
+                           simulated_meta={**simulated, "piano": {
+                               n: [r["p_max_kpa"], r["p_min_kpa"]] for n, r in th.items()}})
     res = outcome.analysis
     doc.update(correct=bool(res["correct"]), played=res["played"],
                measured_s_max=list(s_max), measured_s_min=list(s_min), steps=res["steps"],

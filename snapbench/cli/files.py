@@ -84,6 +84,7 @@ def analyze_cmd(paths, events, salvage, as_json):
         if as_json:
             click.echo(json.dumps(results[0]))
         else:
+            _say_actuator(runs[0])
             print_analysis(results[0], False, paths[0])
         return
     summary = over_actuators(results)
@@ -91,12 +92,27 @@ def analyze_cmd(paths, events, salvage, as_json):
         click.echo(json.dumps({"files": [{"path": p, **r} for p, r in zip(paths, results)],
                                "over_actuators": summary}))
         return
-    for p, r in zip(paths, results):
-        click.echo(f"{p}: p_max {r['p_max_kpa']:.3f} kPa, p_min {r['p_min_kpa']:.3f} kPa")
+    for p, r, run in zip(paths, results, runs):
+        who = f" ({_actuator_text(run)})" if run is not None else ""
+        click.echo(f"{p}: p_max {r['p_max_kpa']:.3f} kPa, p_min {r['p_min_kpa']:.3f} kPa{who}")
     click.echo(f"over {len(results)} actuators: p_max {summary['p_max_kpa']:.3f} ± "
                f"{summary['p_max_std_kpa']:.3f} kPa, p_min {summary['p_min_kpa']:.3f} ± "
                f"{summary['p_min_std_kpa']:.3f} kPa")
 
+
+
+def _actuator_text(run) -> str:
+    from ..records.actuators import described
+
+    who = run.attrs.get("operator")
+    return (f"actuator {described(run.attrs.get('actuator', '{}'))}"
+            + (f"; operator {who}" if who and who != "unknown" else ""))
+
+
+def _say_actuator(run) -> None:
+    """The run file's actuator (and operator), a line before its analysis."""
+    if run is not None:
+        click.echo(_actuator_text(run))
 
 
 def _say_if_unfinished(path: str, run) -> None:
@@ -142,6 +158,8 @@ def _analyze_protocol(path: str, run, salvage: bool, as_json: bool) -> None:
         res = proto.analyze(run)
     except AnalysisError as e:
         raise BadInput(f"{path}: {e}") from None
+    if not as_json:
+        _say_actuator(run)
     SHOW.get(kind, _show_json)(res, as_json, path)
 
 

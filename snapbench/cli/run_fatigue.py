@@ -127,13 +127,13 @@ def run_fatigue_cmd(loading_cycles, schedule_text, recovery_text, high_kpa, low_
                              hold_low_s=hold_s, schedule=schedule, recovery_s=recovery_s,
                              checkpoint_cycles=checkpoint_cycles)
 
-    def campaign_actuator(cfg, options, meta):
+    def campaign_actuator(cfg, options, simulated, meta):
         from ..mocks.rig import actuator_from_spec
 
-        if user_actuator or cfg.sim.actuator != SimConfig().actuator:
-            return options, meta
+        if user_actuator or cfg.sim.actuator != SimConfig().actuator or "world" in simulated:
+            return options, simulated, meta
         actuator, kw = actuator_from_spec(SIM_ACTUATOR)
-        return {**options, "actuator": actuator}, {**meta, "simulated": kw}
+        return {**options, "actuator": actuator}, {**simulated, "curve": kw}, meta
 
     execute("fatigue", params, show_fatigue, sim_extra=campaign_actuator, **common)
 

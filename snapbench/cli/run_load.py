@@ -98,10 +98,10 @@ def run_load_cmd(masses_text, cycles, rate_ul_s, volume_ul, apex_file, **common)
         return LoadParams(volume_ul=volume_ul, rate_ul_s=rate_ul_s, cycles=cycles,
                           masses_g=masses, forces_n=tuple(cfg.lever.force_n(m) for m in masses))
 
-    def with_apex(cfg, options, meta):
+    def with_apex(cfg, options, simulated, meta):
         from ..mocks.rig import SimRig
 
-        return options, {**meta, "apex": apex or SimRig.apex_of(options["actuator"])}
+        return options, simulated, {**meta, "apex": apex or SimRig.apex_of(options["actuator"])}
 
     execute("load", params, show_load, sim_extra=with_apex,
             meta_extra={"apex": apex} if apex else None, **common)

@@ -69,16 +69,49 @@ def _thresholds_file(path: str) -> dict:
     return out
 
 
-def _thresholds_of_runs(items) -> dict:
+def _thresholds_of_runs(items) -> tuple[dict, dict]:
+    """(thresholds, actuator records) of the notes' PV run files."""
     from ..protocols.runner import analyze_run
+    from ..records import runfile
 
-    out = {}
+    out, records = {}, {}
     for item in items:
         note, sep, path = item.partition("=")
         if not sep or not note or not path:
             raise BadInput(f"--pv {item!r}: expected NOTE=RUN.h5")
         res = analyze_run(path)
         out[note] = _row(res, path)
+        records[note] = _record_of(runfile.read(path))
+    return out, records
+
+
+def _record_of(run) -> dict:
+    """A run file's actuator record (unknown where it has none)."""
+    from ..records.actuators import Actuator
+
+    try:
+        meta = json.loads(run.attrs.get("actuator", "{}"))
+    except ValueError:
+        meta = {}
+    return Actuator.from_json(meta).to_json()
+
+
+def note_actuators(specs) -> dict:
+    """``--actuator NOTE:SPEC`` items -> {note: actuator record}; BadInput, one line."""
+    from ..records.actuators import MetadataError, parse
+
+    out = {}
+    for item in specs:
+        note, sep, spec = item.partition(":")
+        if not sep or not note or not spec:
+            raise BadInput(f"--actuator {item!r}: a performance takes one per note, "
+                           "NOTE:\"id=... theta=...\"")
+        if note in out:
+            raise BadInput(f"--actuator: {note} given twice")
+        try:
+            out[note] = parse(spec.strip().strip("\"'"), f"--actuator {note}").to_json()
+        except MetadataError as e:
+            raise BadInput(str(e)) from None
     return out
 
 
@@ -95,13 +128,14 @@ def sim_models(piano: dict) -> dict:
 
 
 def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwrite: bool,
-                     meta: dict | None = None):
+                     actuators: dict | None = None, simulated: dict | None = None):
     """PV-characterise every simulated actuator, one run file each beside ``out``
     (``OUT.NOTE.pv.h5``); (thresholds, the conditioned actuators for the line). ``models``:
     {note: (keys, PV volume µL)}, the keys as :func:`..mocks.rig.actuator_from_keys` takes
-    them; the run file records them, so that `run pv --resume` continues a killed
-    characterisation with the same actuator. ``meta``: per note, more for the run file's
-    actuator record."""
+    them; the run file's ``simulated`` attribute records them, so that `run pv --resume`
+    continues a killed characterisation with the same actuator. ``actuators``: per note, the
+    run file's ``actuator`` record (what the bench knows; default unknown but for its id);
+    ``simulated``: per note, more for its ``simulated`` attribute."""
     import os
 
     from ..mocks.rig import actuator_from_keys
@@ -126,8 +160,9 @@ def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwr
                            PVParams(volume_ul=volume, cycles=cycles),
                            answers=Answers(yes=yes, ask=input),
                            sim_options={"actuator": act},
-                           actuator_meta={"id": f"sim piano {note}", "simulated": keys,
-                                          **(meta or {}).get(note, {})},
+                           actuator_meta=(actuators or {}).get(note) or {
+                               "id": f"sim piano {note}"},
+                           simulated_meta={"curve": keys, **(simulated or {}).get(note, {})},
                            progress=False).analysis
         th[note] = _row(res, paths[note])
         line[note] = act  # the same actuator, conditioned by its characterisation
@@ -223,17 +258,25 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
         raise BadInput(f"{out} exists: choose another name or pass --overwrite")
     cfg = load(common["rig_file"])
     piano = parse_piano(sim_piano)
+    records = note_actuators(common.pop("actuators", ()))
+    unknown = sorted(set(records) - set(notes))
+    if unknown:
+        raise BadInput(f"--actuator for {', '.join(unknown)}: not a note of the melody")
+    if common.get("world"):
+        raise BadInput("--world builds one actuator from its geometry: characterise each note "
+                       "with `run pv --world ... --actuator ...` and play with --pv")
     line = None
     if thresholds_file:
         th = _thresholds_file(thresholds_file)
     elif pv_runs:
-        th = _thresholds_of_runs(pv_runs)
+        th, from_runs = _thresholds_of_runs(pv_runs)
+        records = {**from_runs, **records}
     elif cfg.simulated:
         from .common import writable_file
 
         writable_file(out, "--out", (".h5", ".hdf5"))
         th, line = characterise_sim(cfg, sim_models(piano), out, pv_cycles, common["yes"],
-                                    common["overwrite"])
+                                    common["overwrite"], actuators=records)
     else:
         raise BadInput("the actuators' thresholds are needed: --thresholds FILE.json or "
                        "--pv NOTE=RUN.h5 for each")
@@ -246,11 +289,11 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
     def params(cfg):
         return piano_params(notes, th, sig, levels, s_max, s_min, step_s, gap_kpa)
 
-    def with_line(cfg, options, meta):
+    def with_line(cfg, options, simulated, meta):
         if line is None:
             raise BadInput("a simulated performance needs the simulated piano: leave out "
                            "--thresholds and --pv on the simulated rig")
-        return {**options, "line_actuators": line}, {**meta, "piano": piano}
+        return {**options, "line_actuators": line}, {**simulated, "piano": piano}, meta
 
     result = {}
 
@@ -260,7 +303,8 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
         if res is not None:
             _export_midi(path)
 
-    execute("piano", params, show, sim_extra=with_line, **common)
+    execute("piano", params, show, sim_extra=with_line,
+            meta_extra={"id": "piano", "notes": records}, **common)
     res = result.get("res")
     if res is not None and not res["correct"]:
         click.echo(f"the performance differs from the melody from note "

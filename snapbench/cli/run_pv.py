@@ -14,9 +14,10 @@ from .running import execute, run_options
 @click.option("--rate", "rate_ul_s", default=50.0, show_default=True,
               type=click.FloatRange(min=0, min_open=True),
               help="Flow rate, µL/s (16-90 on the paper's rig).")
-@click.option("--volume", "volume_ul", default=800.0, show_default=True,
+@click.option("--volume", "volume_ul", default=None,
               type=click.FloatRange(min=0, min_open=True),
-              help="Measurement stroke, µL (preconditioning goes 50 % beyond).")
+              help="Measurement stroke, µL (preconditioning goes 50 % beyond); default 800, "
+                   "or 30 % past the snap of an actuator built from --world.")
 def run_pv_cmd(cycles, rate_ul_s, volume_ul, **common):
     """PV characterisation (S3.2): prime, zero, precondition, then N cycles step by step.
 

@@ -12,23 +12,109 @@ from ..instruments.base import InstrumentError
 
 from .common import EXIT_NO_SOLUTION, BadInput, writable_file
 
+DEFAULT_VOLUME_UL = 800.0  # a PV run's stroke where nothing says otherwise
 
-def sim_setup(cfg, actuator_spec: str | None, fault_specs) -> tuple[dict | None, dict]:
+
+def sim_setup(cfg, actuator_spec: str | None, fault_specs, *, world: str | None = None,
+              actuator=None) -> tuple[dict | None, dict]:
     """The simulated rig's actuator and faults (rig config [sim], then the options), checked
-    before anything runs; (sim_options, actuator metadata for the run file)."""
-    from ..mocks.rig import Noise, actuator_from_spec, parse_faults
+    before anything runs: (sim_options, the run file's ``simulated`` attribute).
+
+    With ``world``, the actuator is built from that world's truth at the geometry ``actuator``
+    (a :class:`..records.actuators.Actuator`) gives, exactly as designed (no manufacturing
+    scatter), with the stated G or the material's nominal one."""
+    from ..mocks.rig import Noise, actuator_from_keys, actuator_from_spec, parse_faults
 
     if not cfg.simulated:
-        if actuator_spec or fault_specs:
-            raise BadInput("--sim-actuator and --sim-fault apply to the simulated rig only "
-                           "(--rig sim, or a rig config with arduino.port = \"sim\")")
+        if actuator_spec or fault_specs or world:
+            raise BadInput("--sim-actuator, --sim-fault and --world apply to the simulated rig "
+                           "only (--rig sim, or a rig config with arduino.port = \"sim\")")
         return None, {}
-    spec = actuator_spec or cfg.sim.actuator
-    actuator, kw = actuator_from_spec(spec)
     faults = [*cfg.sim.faults, *fault_specs]
-    options = {"actuator": actuator, "faults": parse_faults(faults),
+    simulated: dict = {"faults": faults}
+    if world is not None:
+        if actuator_spec:
+            raise BadInput("give the simulated actuator by --sim-actuator or by --world with "
+                           "--actuator's geometry, not both")
+        keys, simulated["built"] = world_actuator(world, actuator, cfg.valve.max_kpa)
+        simulated["world"] = world
+        sim = actuator_from_keys(keys)
+    else:
+        sim, keys = actuator_from_spec(actuator_spec or cfg.sim.actuator)
+    simulated["curve"] = keys
+    options = {"actuator": sim, "faults": parse_faults(faults),
                "air_ul": cfg.sim.air_ul, "noise": Noise(seed=cfg.sim.seed)}
-    return options, {"id": "sim", "simulated": kw, "faults": faults}
+    return options, simulated
+
+
+def world_actuator(world: str, actuator, ceiling_kpa: float) -> tuple[dict, dict]:
+    """(the simulated PV curve's keys, what was built) of ``actuator``'s geometry in
+    ``world``: its true thresholds, and the curve's volumes from the chart. BadInput for an
+    actuator without a geometry on the chart or a G."""
+    import numpy as np
+
+    from ..design.chart import Chart
+    from ..mocks.worlds import curve_keys, world as get_world
+
+    if actuator is None or not actuator.on_chart:
+        raise BadInput("--world builds the simulated actuator from --actuator's geometry: give "
+                       "theta, ts and ro (and ri only as the chart's 0.2 ro)")
+    g = actuator.nominal_g_kpa()
+    if g is None:
+        raise BadInput("--world needs the actuator's shear modulus: --actuator material=pdms "
+                       "(or dragon-skin-30), or the batch's G=...kPa")
+    chart = Chart.load()
+    theta, ts = actuator.theta_s_deg, actuator.ts_over_ro
+    p_max, p_min = (float(x) for x in get_world(world).thresholds(chart, theta, ts))
+    if not (np.isfinite(p_max) and np.isfinite(p_min)):
+        raise BadInput(f"--actuator theta={theta:g} ts/ro={ts:.4g}: outside the chart's region "
+                       "(no snapping shell there to simulate)")
+    keys = curve_keys(chart, theta, ts, actuator.r_o_mm, p_max * g, p_min * g)
+    volume = pv_volume(keys, ceiling_kpa)
+    built = {"theta_s_deg": theta, "t_s_mm": actuator.t_s_mm, "r_o_mm": actuator.r_o_mm,
+             "G_kpa": g, "pv_volume_ul": volume}
+    return keys, built
+
+
+def pv_volume(keys: dict, ceiling_kpa: float) -> float:
+    """A PV run's stroke for a simulated curve (µL): 30 % past the inflation snap, less where
+    the preconditioning (50 % beyond the range) would take the everted shell near the rig's
+    ceiling. BadInput where even 5 % past the snap would."""
+    import numpy as np
+
+    from ..mocks.physics import synthetic_curve
+
+    curve = synthetic_curve(**keys)
+    up = keys["v_up"]
+    v, p, _ = curve.branch_arrays(curve.n_branches - 1)
+    over = v[(v > up) & (p > 0.85 * ceiling_kpa)]
+    volume = min(1.3 * up, (over[0] if over.size else np.inf) / 1.5)
+    if volume < 1.05 * up:
+        raise BadInput(f"an actuator with p_max {keys['p_max']:.1f} kPa cannot be "
+                       f"characterised past its snap below the rig's {ceiling_kpa:g} kPa ceiling")
+    return float(np.floor(volume))
+
+
+def actuator_record(specs) -> dict:
+    """The run file's ``actuator`` attribute from ``--actuator`` (at most one; none: unknown)."""
+    from ..records.actuators import Actuator, MetadataError, parse
+
+    specs = list(specs or ())
+    if len(specs) > 1:
+        raise BadInput("--actuator: one actuator per run (a piano performance takes one per "
+                       "note as NOTE:SPEC)")
+    try:
+        return (parse(specs[0]) if specs else Actuator()).to_json()
+    except MetadataError as e:
+        raise BadInput(str(e)) from None
+
+
+WORLD_HELP = ("Simulated rig: build the actuator from this world's truth at --actuator's "
+              "geometry (chart, paper, paper-sharp; docs/calibration.md) instead of "
+              "--sim-actuator's thresholds.")
+ACTUATOR_HELP = ('The actuator under test, e.g. "id=D5-3 theta=46.3 ts=1.44mm ro=10mm '
+                 'material=pdms batch=B2" (also ri=, G=701kPa, tags key=value); recorded in '
+                 "the run file (docs/run-format.md). Without it: unknown.")
 
 
 FAULT_HELP = ("Simulated fault to rehearse, NAME[=VALUE][@TIME] (repeatable): disconnect@T, "
@@ -58,6 +144,12 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
                      help="Scripted prompt answers (JSON or TOML: key = true)."),
         click.option(notes_option, "notes", default="",
                      help="Operator notes stored in the run file."),
+        click.option("--actuator", "actuators", multiple=True, metavar="SPEC",
+                     help=ACTUATOR_HELP),
+        click.option("--operator", default=None, metavar="NAME",
+                     help="Who ran it, stored in the run file (default: unknown)."),
+        click.option("--world", type=click.Choice(["chart", "paper", "paper-sharp"]),
+                     default=None, help=WORLD_HELP),
         click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON."),
         click.option("--overwrite", is_flag=True, help="Replace an existing run file."),
         click.option("--live", is_flag=True,
@@ -71,14 +163,16 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
 
 
 def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, out,
-            resume_file, yes, answers_file, notes, as_json, overwrite, live=False,
-            sim_extra=None, meta_extra: dict | None = None) -> None:
+            resume_file, yes, answers_file, notes, as_json, overwrite, actuators=(),
+            operator=None, world=None, live=False, sim_extra=None,
+            meta_extra: dict | None = None) -> None:
     """Check everything, run protocol ``kind`` and report.
 
-    ``params_of(cfg)`` builds the protocol's parameters (ValueError: bad input);
-    ``show(result, as_json, path)`` prints the analysis; ``sim_extra(cfg, options)`` may add
-    to the simulated rig's options and the run's actuator metadata; ``meta_extra`` is added to
-    that metadata on any rig.
+    ``params_of(cfg)`` builds the protocol's parameters (ValueError: bad input; a
+    ``volume_ul`` of None: the simulated actuator's own stroke, or 800 µL);
+    ``show(result, as_json, path)`` prints the analysis; ``sim_extra(cfg, options,
+    simulated, actuator)`` may add to the simulated rig's options, the run's ``simulated``
+    attribute and its ``actuator`` record; ``meta_extra`` is added to that record on any rig.
     """
     from ..instruments.config import load
     from ..protocols import registry
@@ -95,15 +189,24 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
             raise BadInput(f"{out} exists: choose another name, --resume it, or pass --overwrite")
     elif not os.path.exists(resume_file):
         raise BadInput(f"--resume {resume_file}: no such run file")
+    from dataclasses import replace
+
+    from ..records.actuators import Actuator
+
     cfg = load(rig_file)
-    sim_options, meta = sim_setup(cfg, sim_actuator, sim_faults)
+    meta = actuator_record(actuators)
+    sim_options, simulated = sim_setup(cfg, sim_actuator, sim_faults, world=world,
+                                       actuator=Actuator.from_json(meta))
     if sim_extra is not None and sim_options is not None:
-        sim_options, meta = sim_extra(cfg, sim_options, meta)
+        sim_options, simulated, meta = sim_extra(cfg, sim_options, simulated, meta)
     meta = {**meta, **(meta_extra or {})}
     answers = (Answers.from_file(answers_file, proto.prompts) if answers_file
                else Answers(yes=yes, ask=input))
     try:
         params = params_of(cfg)
+        if getattr(params, "volume_ul", 0) is None:  # the simulated actuator's own stroke
+            params = replace(params, volume_ul=simulated.get("built", {}).get(
+                "pv_volume_ul", DEFAULT_VOLUME_UL))
         params.check()
     except ValueError as e:
         raise BadInput(str(e)) from None
@@ -115,7 +218,8 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
     extra = {"sinks": [link], "controls": [link]} if link is not None else {}
     try:
         outcome = run_protocol(proto, path, cfg, params, answers=answers,
-                               sim_options=sim_options, actuator_meta=meta, notes=notes,
+                               sim_options=sim_options, actuator_meta=meta,
+                               simulated_meta=simulated, operator=operator, notes=notes,
                                resume=bool(resume_file),
                                say=lambda line: click.echo(line, err=True), **extra)
     except Aborted as e:

@@ -279,6 +279,8 @@ class RunModel:
     def status(self) -> str:
         """One line: protocol, where the run is, the stroke, the flow rate, the ETA."""
         parts = [str(self.info.get("title") or self.protocol or "run")]
+        if self.info.get("actuator"):
+            parts.append(f"actuator {self.info['actuator']}")
         if self.state not in ("running", "waiting"):
             parts.append(self.state)
         if self.stage == "loading":

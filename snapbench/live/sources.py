@@ -65,9 +65,12 @@ class FileSource:
             title = registry.get("pv" if kind == "import" else kind).title
         except InputError:
             title = kind
+        from ..records.actuators import described
+
         self._info = {"type": "run", "t_s": 0.0, "protocol": kind,
                       "title": title, "params": run.parameters,
-                      "path": self.path, "status": run.status}
+                      "path": self.path, "status": run.status,
+                      "actuator": described(run.attrs.get("actuator", "{}"))}
         self._sent_info = False
         self._n = {"samples": 0, "events": 0, "cycles": 0}
         self.f = None
