@@ -150,6 +150,8 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
                      help="Who ran it, stored in the run file (default: unknown)."),
         click.option("--world", type=click.Choice(["chart", "paper", "paper-sharp"]),
                      default=None, help=WORLD_HELP),
+        click.option("--catalog", default=None, type=click.Path(dir_okay=False),
+                     help="Index the run into this catalog when it ends (`snapbench runs`)."),
         click.option("--json", "as_json", is_flag=True, help="Print the analysis as JSON."),
         click.option("--overwrite", is_flag=True, help="Replace an existing run file."),
         click.option("--live", is_flag=True,
@@ -164,7 +166,7 @@ def run_options(fn=None, *, notes_option: str = "--notes"):
 
 def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, out,
             resume_file, yes, answers_file, notes, as_json, overwrite, actuators=(),
-            operator=None, world=None, live=False, sim_extra=None,
+            operator=None, world=None, catalog=None, live=False, sim_extra=None,
             meta_extra: dict | None = None) -> None:
     """Check everything, run protocol ``kind`` and report.
 
@@ -210,6 +212,13 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
         params.check()
     except ValueError as e:
         raise BadInput(str(e)) from None
+    if catalog:
+        from ..records.catalog import CatalogError, connect
+
+        try:
+            connect(catalog).close()  # a catalog that cannot be written is said before the run
+        except CatalogError as e:
+            raise BadInput(str(e)) from None
     link = None
     if live:
         from ..live.launch import start
@@ -234,10 +243,22 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
     finally:
         if link is not None:
             link.finish()
+        if catalog and os.path.exists(path):
+            _index(catalog, path)
     if outcome.already_finished:
         click.echo(f"{path}: the run is finished ({outcome.status}); nothing to resume",
                    err=True)
     show(outcome.analysis, as_json, outcome.path)
+
+
+def _index(catalog: str, path) -> None:
+    """The run into the catalog as it ended (finished, stopped or crashed alike)."""
+    from ..records.catalog import CatalogError, index_file
+
+    try:
+        index_file(catalog, path)
+    except CatalogError as e:
+        click.echo(f"note: {path} was not indexed: {e}", err=True)
 
 
 def kept(path, kind: str = "pv", *, resume: bool = True) -> str:
