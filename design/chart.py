@@ -44,6 +44,9 @@ QUANTITIES = {
     # 1 where the state at p_min has its cavity surface pushed through itself by a fold (the
     # model has no self-contact), so p_min there is not a real shell's; smoothed, a share
     "fold": ("p_min_folded", r"$p_{min}$ state folded through itself", False),
+    # the PV curve's initial slope r_o^3/G dp/dV at V = 0 (the model's stress-free tangent):
+    # G of a casting from its measured initial slope (the paper's Fig. 2A fit)
+    "slope0": ("dpdv0_ro3_over_g", r"$r_o^3/G\,dp/dV|_{V=0}$", False),
 }
 
 
@@ -68,7 +71,7 @@ def default_dataset() -> Path:
     return path
 
 
-_VALUE_KEYS = ("_over_g", "_over_ro3", "_over_ro", "_ro2", "_over_pmax", "_folded")
+_VALUE_KEYS = ("_over_g", "_over_ro3", "_over_ro", "_ro2", "_over_pmax", "_folded")  # checked
 
 
 @untrusted("study dataset")
@@ -245,6 +248,11 @@ class Chart:
         u, v = self.normalise(theta_deg, ts_over_ro)
         z = self._interp[name](u, v)
         return np.ma.filled(z.astype(float), np.nan)
+
+    def sd(self, name: str, theta_deg, ts_over_ro):
+        """A quantity's standard deviation (as ``value``): 0 for the model's chart, which
+        knows no error of its own (a calibrated chart's is its discrepancy's)."""
+        return np.zeros(np.broadcast(np.asarray(theta_deg), np.asarray(ts_over_ro)).shape)
 
     def field(self, name: str, n: int = 161):
         """(theta grid, t_s/r_o grid, values) on an n x n raster of the domain."""

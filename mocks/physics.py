@@ -181,6 +181,7 @@ def synthetic_curve(
     folds: int = 1,
     points: int = 400,
     slope_up: float | None = None,
+    slope0: float | None = None,
 ) -> PVCurve:
     """A smooth S-shaped PV curve with the given thresholds and volumes.
 
@@ -189,7 +190,11 @@ def synthetic_curve(
     intermediate branches (a curve with several snaps, Fig. 3A sample 4). The apex rises by
     ``stroke_mm`` between the retracted and extended branch. ``slope_up`` (kPa/µL): how fast
     the everted shell stiffens past the inflation snap (default: as the 10 mm actuator of Fig.
-    2A, back at p_max some 180 µL later).
+    2A, back at p_max some 180 µL later). ``slope0`` (kPa/µL): the curve's slope at V = 0,
+    as a shell's stress-free stiffness gives it (G/r_o^3 times the chart's ``slope0``); the
+    retracted branch up to p_max is then 1 - (1 - V/v_pmax)^c with c = slope0 v_pmax / p_max
+    (at least 1.05), so that a casting's G can be fitted on it as on a real curve; default
+    the older shape, p_max s e^(1 - s), whose initial slope is e p_max / v_pmax.
     """
     if not p_max > 0:
         raise PhysicsError(f"p_max ({p_max:g} kPa) must be positive: the actuator snaps on "
@@ -207,9 +212,13 @@ def synthetic_curve(
     if folds < 1:
         raise PhysicsError("folds must be >= 1")
 
+    rise = None if slope0 is None else max(1.05, float(slope0) * v_pmax / p_max)
+
     def retracted(v):
         s = v / v_pmax
-        return p_max * s * np.exp(1 - s)
+        if rise is None:
+            return p_max * s * np.exp(1 - s)
+        return p_max * np.where(s <= 1, 1 - np.abs(1 - s) ** rise, s * np.exp(1 - s))
 
     p_up = retracted(v_up)
     p_dn_target = p_min + 0.5 * (retracted(v_down) - p_min)

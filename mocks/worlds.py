@@ -152,11 +152,12 @@ def world(name: str) -> World:
 
 
 def curve_keys(chart, theta_deg: float, ts_over_ro: float, ro_mm: float, p_max_kpa: float,
-               p_min_kpa: float) -> dict:
+               p_min_kpa: float, g_kpa: float | None = None) -> dict:
     """The simulated PV curve of an actuator with these true thresholds (kPa) at this
     geometry: the isochoric snap volumes and the volumes at p_max and p_min the chart gives
-    (µL); the path between them is :func:`.physics.synthetic_curve`'s S-curve, so that only
-    what the chart knows is taken from it. Returns that function's keyword arguments."""
+    (µL), and with ``g_kpa`` (its true G) the initial slope G/r_o^3 times the chart's; the path
+    between them is :func:`.physics.synthetic_curve`'s S-curve, so that only what the chart
+    knows is taken from it. Returns that function's keyword arguments."""
     ro3 = ro_mm ** 3  # mm^3 = µL
     q = {k: float(chart.value(k, theta_deg, ts_over_ro)) * ro3
          for k in ("dv", "dv_min", "v_pmax", "v_pmin")}
@@ -170,6 +171,9 @@ def curve_keys(chart, theta_deg: float, ts_over_ro: float, ro_mm: float, p_max_k
     # scale of Fig. 2A's, whatever the actuator's size
     p_after = p_min_kpa + 0.45 * (p_max_kpa * (up / v_pmax) * math.exp(1 - up / v_pmax)
                                   - p_min_kpa)
-    return {k: float(v) for k, v in dict(
+    keys = {k: float(v) for k, v in dict(
         p_max=p_max_kpa, p_min=p_min_kpa, v_pmax=v_pmax, v_up=up, v_pmin=v_pmin, v_down=down,
         v_end=2.5 * up, slope_up=max(p_max_kpa - p_after, 0.0) / up).items()}
+    if g_kpa is not None and "slope0" in chart.quantities:
+        keys["slope0"] = float(chart.value("slope0", theta_deg, ts_over_ro)) * g_kpa / ro3
+    return keys

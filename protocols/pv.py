@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, field
 
 from ..analysis.balance import loss_since_ul
 from ..analysis.cycles import cycle_average
+from ..analysis.slope import initial_slope
 from ..analysis.thresholds import AnalysisError, analyze
 from ..instruments.base import InstrumentError
 from .engine import (Checkpoint, Draw, MarkVolumeZero, Note, Prompt, Stroke, VerifyVented, Wait,
@@ -260,6 +261,7 @@ def analyze_pv(run) -> dict:
                             "analyse yet")
     res = analyze(m["volume_ul"], m["p_kpa"], m["t_s"])
     res["curve"] = cycle_average(m["volume_ul"], m["p_kpa"], m["stroke"], m["direction"])
+    res["initial_slope"] = initial_slope(m["volume_ul"], m["p_kpa"], p_max_kpa=res["p_max_kpa"])
     return res
 
 

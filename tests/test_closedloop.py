@@ -440,8 +440,9 @@ def test_a_killed_characterisation_resumes_with_the_built_actuator(tmp_path, dem
     seed = int(os.environ.get("SNAPBENCH_KILL_SEED") or int.from_bytes(os.urandom(4), "little"))
     rng = random.Random(seed)
     # G4's PV run (the default demo's first): 6,542 rows, measurement from row ~4,670; a kill
-    # aims 600 rows before the end, which a poll every 20 ms can let pass (crash.MARGIN_ROWS)
-    moments = [("rows", rng.randrange(200, 4300)), ("rows", rng.randrange(4900, 5900))]
+    # aims 1,000 rows or more before the end: on a loaded machine a poll every 20 ms has let
+    # 700 pass (seed 3991620689 aimed at 5,844 and the run finished first)
+    moments = [("rows", rng.randrange(200, 4300)), ("rows", rng.randrange(4900, 5500))]
     out = tmp_path / "D" / "piano.G4.pv.h5"
     seen = []
     for args, moment in zip((["demo", "--out", str(tmp_path / "D"), "--yield", "0"],

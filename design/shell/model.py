@@ -636,6 +636,22 @@ class _Tracer:
         return None
 
 
+def initial_slope(model: ShellModel) -> float:
+    """The PV curve's slope at its start, dp/dV at V = 0, as r_o^3/G dp/dV: from the tangent
+    stiffness at the stress-free state, one linear solve (K du = g at p = 0, dV/dp = g.du).
+    A measured curve's initial slope is G/r_o^3 times this, which is how a bench fits G
+    (the paper's "initial slope of the PV curve", Fig. 2A)."""
+    from scipy.sparse.linalg import spsolve
+
+    x = np.zeros(model.n)
+    K, _, g = model.tangent(x, 0.0)
+    dv_dp = float(g @ spsolve(K.tocsc(), g))
+    if not dv_dp > 0:
+        raise SolverError(f"the stress-free tangent gives dV/dp = {dv_dp:g}: not a stable "
+                          "start (a meshing bug)")
+    return model.g.ro_mm ** 3 / (dv_dp * model.material.g_kpa)
+
+
 def simulate(model: ShellModel, *, ds_volume: float = 0.05, tol: float = 1e-8,
              max_iter: int = 8, max_steps: int = 1500, until: str = "cycle",
              modes: tuple = (), keep_states: bool = False) -> Curve:

@@ -114,14 +114,16 @@ def run_point(point: Point) -> dict:
 
     warnings.filterwarnings("ignore", module="felupe")
     from .geometry import Geometry
-    from .model import MODEL_VERSION, MODES_3D, ShellModel, simulate, thresholds
+    from .model import MODEL_VERSION, MODES_3D, ShellModel, initial_slope, simulate, thresholds
 
     t0 = time.perf_counter()
     out = {"theta_deg": point.theta_deg, "ts_over_ro": point.ts_over_ro, "mesh": point.mesh,
            "model": MODEL_VERSION}
     try:
         geom = Geometry(point.theta_deg, point.ts_over_ro * 10.0)
-        curve = simulate(ShellModel(geom, n_thick=point.mesh), modes=MODES_3D)
+        model = ShellModel(geom, n_thick=point.mesh)
+        out["dpdv0_ro3_over_g"] = initial_slope(model)
+        curve = simulate(model, modes=MODES_3D)
         out.update(thresholds(curve))
         out["closure_error"] = curve.closure_error
         out["notes"] = curve.notes
@@ -190,6 +192,37 @@ def run_study(points, cache_dir: str | Path, *, workers: int = 2, scheduler: str
             store(p, run_point(p))
     bar.close()
     return [results[p.key()] for p in points]
+
+
+def add_initial_slopes(path: str | Path) -> int:
+    """Give every point of a study dataset that lacks it the model's initial slope
+    (:func:`.model.initial_slope`, one linear solve at the point's geometry and mesh), in
+    place; returns how many were added. For datasets computed before the slope was part of
+    every point; the thresholds are not touched."""
+    import warnings
+
+    from .geometry import Geometry
+    from .model import ShellModel, initial_slope
+
+    warnings.filterwarnings("ignore", module="felupe")
+    path = Path(path)
+    data = json.loads(path.read_text())
+    added = 0
+    for pt in data["points"]:
+        if pt.get("status") != "ok" or pt.get("dpdv0_ro3_over_g") is not None:
+            continue
+        model = ShellModel(Geometry(pt["theta_deg"], pt["ts_over_ro"] * 10.0),
+                           n_thick=int(pt.get("mesh", DEFAULT_MESH)))
+        pt["dpdv0_ro3_over_g"] = initial_slope(model)
+        added += 1
+    if added:
+        data["provenance"]["initial_slope"] = ("added by design/shell/study.py "
+                                               "add_initial_slopes (the model's stress-free "
+                                               "tangent, one linear solve a point)")
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(data, indent=0))
+        os.replace(tmp, path)
+    return added
 
 
 def write_dataset(results: list[dict], path: str | Path, provenance: dict) -> None:

@@ -28,13 +28,15 @@ def _percent(text: str, name: str) -> float:
     return v
 
 
-def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_kpa: float):
+def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_kpa: float,
+           g_kpa: float):
     """A built actuator's simulated PV curve (:func:`..mocks.worlds.curve_keys`: its true
-    thresholds, the chart's volumes at its geometry) and the PV run's stroke (µL)."""
+    thresholds and G, the chart's volumes and initial slope at its geometry) and the PV run's
+    stroke (µL)."""
     from ..mocks.worlds import curve_keys
     from .running import pv_volume
 
-    keys = curve_keys(chart, theta, ts, ro_mm, p_max, p_min)
+    keys = curve_keys(chart, theta, ts, ro_mm, p_max, p_min, g_kpa=g_kpa)
     return keys, pv_volume(keys, ceiling_kpa)
 
 
@@ -249,7 +251,7 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     for i, a in enumerate(acts):
         pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
         models[a.name] = _curve(chart, built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax,
-                                pmin, cfg.valve.max_kpa)
+                                pmin, cfg.valve.max_kpa, float(built.g_kpa[0, i]))
         truth[a.name] = {"p_max": pmax, "p_min": pmin, "g_kpa": float(built.g_kpa[0, i]),
                          "theta_deg": float(built.theta_deg[0, i]),
                          "ts_over_ro": float(built.ts_over_ro[0, i])}

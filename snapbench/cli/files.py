@@ -53,6 +53,7 @@ def analyze_cmd(paths, events, salvage, as_json):
     """
     from ..analysis.cycles import over_actuators
     from ..analysis.importers import ImportError_, load_record, record_of_run
+    from ..analysis.slope import initial_slope
     from ..analysis.thresholds import AnalysisError, analyze
     from ..records.runfile import RunFileError
 
@@ -75,8 +76,14 @@ def analyze_cmd(paths, events, salvage, as_json):
                 click.echo(f"note: {rec['note']}", err=True)
             res = analyze(rec["volume_ul"], rec["p_kpa"], rec.get("t_s"), events=events,
                           allvd=rec.get("allvd"), allie=rec.get("allie"), y=rec.get("y"))
+            res["initial_slope"] = initial_slope(rec["volume_ul"], rec["p_kpa"],
+                                                 p_max_kpa=res["p_max_kpa"])
             if "dropped_rows" in rec:
                 res["dropped_rows"] = rec["dropped_rows"]
+            if run is not None:
+                g = g_from_slope(run, res["initial_slope"])
+                if g is not None:
+                    res["g_from_slope"] = g
             results.append(res)
         except (ImportError_, AnalysisError, RunFileError) as e:
             raise BadInput(str(e)) from None
@@ -86,6 +93,10 @@ def analyze_cmd(paths, events, salvage, as_json):
         else:
             _say_actuator(runs[0])
             print_analysis(results[0], False, paths[0])
+            g = results[0].get("g_from_slope")
+            if g is not None:
+                click.echo(f"G from the initial slope: {g['g_kpa']:.1f} ± {g['sd_kpa']:.1f} kPa "
+                           f"(the chart's r_o³/G dp/dV at this geometry: {g['slope0']:.4f})")
         return
     summary = over_actuators(results)
     if as_json:
@@ -99,6 +110,26 @@ def analyze_cmd(paths, events, salvage, as_json):
                f"{summary['p_max_std_kpa']:.3f} kPa, p_min {summary['p_min_kpa']:.3f} ± "
                f"{summary['p_min_std_kpa']:.3f} kPa")
 
+
+
+def g_from_slope(run, slope: dict | None) -> dict | None:
+    """A PV run's G (kPa) from its initial slope and the chart's at its actuator's geometry:
+    ``{"g_kpa", "sd_kpa", "slope0"}``, or None without a geometry on the chart."""
+    from ..analysis.slope import shear_modulus
+    from ..design.chart import Chart
+    from ..records.actuators import Actuator
+
+    try:
+        act = Actuator.from_json(json.loads(run.attrs.get("actuator", "{}")))
+    except ValueError:
+        return None
+    if slope is None or not act.on_chart:
+        return None
+    slope0 = float(Chart.load().value("slope0", act.theta_s_deg, act.ts_over_ro))
+    if not slope0 > 0:
+        return None  # outside the chart's region
+    g, sd = shear_modulus(slope, slope0, act.r_o_mm)
+    return {"g_kpa": g, "sd_kpa": sd, "slope0": slope0}
 
 
 def _actuator_text(run) -> str:

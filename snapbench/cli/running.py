@@ -69,7 +69,7 @@ def world_actuator(world: str, actuator, ceiling_kpa: float) -> tuple[dict, dict
     if not (np.isfinite(p_max) and np.isfinite(p_min)):
         raise BadInput(f"--actuator theta={theta:g} ts/ro={ts:.4g}: outside the chart's region "
                        "(no snapping shell there to simulate)")
-    keys = curve_keys(chart, theta, ts, actuator.r_o_mm, p_max * g, p_min * g)
+    keys = curve_keys(chart, theta, ts, actuator.r_o_mm, p_max * g, p_min * g, g_kpa=g)
     volume = pv_volume(keys, ceiling_kpa)
     built = {"theta_s_deg": theta, "t_s_mm": actuator.t_s_mm, "r_o_mm": actuator.r_o_mm,
              "G_kpa": g, "pv_volume_ul": volume}
