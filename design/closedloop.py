@@ -325,9 +325,12 @@ def rules_placement(chart, s_max, s_min, g_kpa: float, *, gap_kpa: float = 1.8,
                             f"{RELAX[-1]:g}x)")
 
 
-def _spread(chart, theta, ts, g_kpa, ro_mm, tol: Tolerances, name: str) -> np.ndarray:
+def spread(chart, theta, ts, g_kpa, ro_mm, tol: Tolerances, name: str,
+           own_sd=None) -> np.ndarray:
     """Standard deviation (kPa) of a threshold at each candidate under ``tol``: G's relative
-    scatter, and the chart's slopes times the geometric errors' standard deviations."""
+    scatter, the chart's slopes times the geometric errors' standard deviations, and the
+    chart's own (p/G: ``own_sd``, else ``chart.sd``; a calibrated chart's uncertainty, 0 for
+    the model's)."""
     h_th, h_ts = (max(x, 1e-4) for x in tol.reach(ro_mm))  # inside the chart (allowed inset)
     v = chart.value(name, theta, ts)
     d_th = (chart.value(name, theta + h_th, ts) - chart.value(name, theta - h_th, ts)) / (2 * h_th)
@@ -337,7 +340,8 @@ def _spread(chart, theta, ts, g_kpa, ro_mm, tol: Tolerances, name: str) -> np.nd
     s_ts = np.sqrt(tol.machining_mm ** 2 / 3
                      + (tol.alignment_mm * np.sin(np.radians(theta))) ** 2 / 12) / ro_mm
     geo = np.nan_to_num(np.hypot(d_th * s_th, d_ts * s_ts), nan=1e3)
-    return g_kpa * np.hypot(tol.g_sigma * v, geo)
+    own = np.nan_to_num(chart.sd(name, theta, ts) if own_sd is None else own_sd, nan=0.0)
+    return g_kpa * np.sqrt((tol.g_sigma * v) ** 2 + geo ** 2 + own ** 2)
 
 
 def _log_apart(lo, hi, s_lo, s_hi, gap_kpa: float):
@@ -360,7 +364,7 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
     designed order of P(they end at least ``gap_kpa`` apart the right way: the performance's
     separation, not S8's design gap, since the placement's own scatter is what it weighs), and of P(the
     lowest p_min stays one margin above 0 kPa and the highest p_max one below the supply),
-    each a normal probability from the thresholds' scatter (:func:`_spread`). The stroke and
+    each a normal probability from the thresholds' scatter (:func:`spread`). The stroke and
     the supply stay hard limits; the sensitivity limits are replaced by the tolerances
     themselves. Coordinate ascent over the chart's raster from ``start`` (default the rules'
     placement, or where none exists the 1.8 kPa gap's alone), one actuator at a time, until no move improves the estimate. The Monte Carlo
@@ -372,8 +376,8 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
         raise DemonstratorError("no geometry of the chart satisfies the stroke and supply "
                                 "constraints")
     P, Q = cand["p_max"], cand["p_min"]
-    SP = _spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_max")
-    SQ = _spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_min")
+    SP = spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_max")
+    SQ = spread(chart, cand["theta"], cand["ts"], g_kpa, ro_mm, tol, "p_min")
     floor_m = _end_margin(gap_kpa, tol)
     if start is None:
         try:
@@ -422,23 +426,43 @@ def robust_placement(chart, s_max, s_min, g_kpa: float, ro_mm: float, tol: Toler
             for x, c in zip(names, pos)]
 
 
+class YieldEstimate:
+    """The smooth estimate :func:`robust_placement` maximises, for one placement: ``est()``
+    with the chart's own standard deviations, ``est(own_sd)`` with others in their place
+    ({"p_max": ..., "p_min": ...}, p/G, at the actuators in ``s_max`` order: what a
+    measurement would leave). Everything but the chart's own scatter is computed once."""
+
+    def __init__(self, chart, acts, s_max, s_min, g_kpa, ro_mm, tol, *, gap_kpa=PLAY_GAP_KPA,
+                 supply_kpa=60.0):
+        by = {a.name: a for a in acts}
+        th = np.array([by[x].theta_deg for x in s_max])
+        ts = np.array([by[x].ts_over_ro for x in s_max])
+        self.V = {"p_max": g_kpa * chart.value("p_max", th, ts),
+                  "p_min": g_kpa * chart.value("p_min", th, ts)}
+        zero = np.zeros(th.size)
+        self.base = {q: spread(chart, th, ts, g_kpa, ro_mm, tol, q, zero) for q in self.V}
+        self.own = {q: np.nan_to_num(chart.sd(q, th, ts), nan=0.0) for q in self.V}
+        self.g, self.gap, self.supply = g_kpa, gap_kpa, supply_kpa
+        self.margin = _end_margin(gap_kpa, tol)
+        self.s_max, self.s_min = list(s_max), list(s_min)
+
+    def __call__(self, own_sd=None) -> float:
+        own = {**self.own, **(own_sd or {})}
+        S = {q: np.hypot(self.base[q], self.g * np.asarray(own[q])) for q in self.V}
+        i = {x: k for k, x in enumerate(self.s_max)}
+        P, Q = self.V["p_max"], self.V["p_min"]
+        tot = 0.0
+        for order, V, s in ((self.s_max, P, S["p_max"]), (self.s_min, Q, S["p_min"])):
+            for a, b in zip(order, order[1:]):
+                tot += float(_log_apart(V[i[a]], V[i[b]], s[i[a]], s[i[b]], self.gap))
+        lo, hi = i[self.s_min[0]], i[self.s_max[-1]]
+        tot += float(_log_apart(self.margin, Q[lo], 0.0, S["p_min"][lo], 0.0))
+        tot += float(_log_apart(P[hi], self.supply - self.margin, S["p_max"][hi], 0.0, 0.0))
+        return tot
+
+
 def log_yield_estimate(chart, acts, s_max, s_min, g_kpa, ro_mm, tol, *, gap_kpa=PLAY_GAP_KPA,
                        supply_kpa=60.0) -> float:
     """The smooth estimate :func:`robust_placement` maximises, for any placement."""
-    by = {a.name: a for a in acts}
-    th = np.array([by[x].theta_deg for x in s_max])
-    ts = np.array([by[x].ts_over_ro for x in s_max])
-    P = g_kpa * chart.value("p_max", th, ts)
-    Q = g_kpa * chart.value("p_min", th, ts)
-    SP = _spread(chart, th, ts, g_kpa, ro_mm, tol, "p_max")
-    SQ = _spread(chart, th, ts, g_kpa, ro_mm, tol, "p_min")
-    i = {x: k for k, x in enumerate(s_max)}
-    tot = 0.0
-    for order, V, S in ((s_max, P, SP), (s_min, Q, SQ)):
-        for a, b in zip(order, order[1:]):
-            tot += float(_log_apart(V[i[a]], V[i[b]], S[i[a]], S[i[b]], gap_kpa))
-    m = _end_margin(gap_kpa, tol)
-    lo, hi = i[s_min[0]], i[s_max[-1]]
-    tot += float(_log_apart(m, Q[lo], 0.0, SQ[lo], 0.0))
-    tot += float(_log_apart(P[hi], supply_kpa - m, SP[hi], 0.0, 0.0))
-    return tot
+    return YieldEstimate(chart, acts, s_max, s_min, g_kpa, ro_mm, tol, gap_kpa=gap_kpa,
+                         supply_kpa=supply_kpa)()

@@ -168,6 +168,19 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
             ax.plot(lo[0] + b[:, 0] * span[0], lo[1] + b[:, 1] * span[1], "r-", lw=1.5)
         pts = np.array([[p["theta_deg"], p["ts_over_ro"]] for p in chart.points])
         ax.plot(pts[:, 0], pts[:, 1], ".", ms=2, color="0.3")
+        measured = getattr(chart, "measured", None)
+        if measured is not None and name in ("p_max", "p_min"):
+            # a calibrated chart: its standard deviation, and the actuators it was fitted to
+            SD = chart.sd(name, T, S)
+            if np.nanmax(SD) > 0:
+                sl = np.quantile(SD[np.isfinite(SD)], [0.1, 0.5, 0.9])
+                sl = np.unique(np.round(sl, 4 - int(np.floor(np.log10(max(sl[1], 1e-9))))))
+                cs_sd = ax.contour(T, S, SD, levels=sl, colors="w", linewidths=0.8,
+                                   linestyles=":")
+                ax.clabel(cs_sd, fmt="sd %.2g", fontsize=7)
+            ax.plot([m.theta_deg for m in measured], [m.ts_over_ro for m in measured], "^",
+                    mfc="k", mec="w", ms=6, label=f"measured ({len(measured)})")
+            ax.legend(loc="upper left", fontsize=8, framealpha=0.85)
         named = []
         for marks, style, color in ((reference, "s", "0.55"), (markers, "o", "r")):
             for label, t, s in marks:
@@ -178,7 +191,8 @@ def plot_chart(chart, path: str | Path, *, quantities=("p_max", "p_min"), marker
         ax.set_ylabel(r"$t_s/r_o$")
         ax.set_xlim(lo[0], lo[0] + span[0])
         ax.set_ylim(lo[1], lo[1] + span[1])
-        ax.set_title(QUANTITIES[name][1])
+        ax.set_title(QUANTITIES[name][1] + (" calibrated" if measured is not None and name
+                                             in ("p_max", "p_min") else ""))
     if reach_ax is not None:  # every (p_max, p_min) the region reaches, as in Fig. 4D
         a = chart.field("p_max", 81)[2].ravel()
         b = chart.field("p_min", 81)[2].ravel()

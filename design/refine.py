@@ -120,6 +120,20 @@ class ShellThresholds:
         return r["p_max_over_g"], r["p_min_over_g"]
 
 
+@dataclass(frozen=True)
+class Corrected:
+    """A ``model`` plus a calibrated discrepancy ``delta(theta, t_s/r_o) -> (dp_max/G,
+    dp_min/G)`` (:class:`.calibration.Discrepancy`): what ``refine`` matches to the target
+    when the chart is calibrated."""
+    model: Model
+    delta: Callable
+
+    def __call__(self, theta_deg: float, ts_over_ro: float):
+        p = self.model(theta_deg, ts_over_ro)
+        d = self.delta(theta_deg, ts_over_ro)
+        return tuple(None if x is None else x + dx for x, dx in zip(p, d))
+
+
 def eq1_limit(theta_deg: float) -> float:
     """Eq. 1's largest t_s/r_o at theta_s (Table S1, ours)."""
     from .shell.geometry import Geometry
@@ -133,6 +147,8 @@ def _job(chart, design, target, model, kw) -> tuple:
          [s["dp_min_dtheta_per_deg"], s["dp_min_dts_over_ro"]]]
     if model is None:
         model = ShellThresholds(int(chart.provenance.get("mesh", 4)))
+        if getattr(chart, "discrepancy", None) is not None:  # a calibrated chart
+            model = Corrected(model, chart.discrepancy)
     bounds = (tuple(map(float, chart.theta_axis[[0, -1]])),
               tuple(map(float, chart.ts_axis[[0, -1]])))
     return (design.theta_deg, design.ts_over_ro, J, tuple(target), model,
@@ -146,7 +162,8 @@ def _run(job) -> Refined:
 
 def refine_design(chart, design, target, model: Model | None = None, **kw) -> Refined:
     """``refine`` from a chart ``Design``: the chart's slopes there, its domain, eq. 1's
-    limit, and by default the shell model at the mesh of the chart's study."""
+    limit, and by default the shell model at the mesh of the chart's study (plus the
+    discrepancy, on a calibrated chart)."""
     return _run(_job(chart, design, target, model, kw))
 
 

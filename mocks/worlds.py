@@ -116,6 +116,25 @@ class World:
         field = p_min_smooth(theta, ts) if self.name == "paper" else p_min_sharp(theta, ts)
         return p_max, np.where(np.isfinite(p_min), saturate(field, p_max), np.nan)
 
+    def truth(self, chart) -> "Truth":
+        """The world as a chart that builds read their thresholds from
+        (:func:`..design.closedloop.build`)."""
+        return Truth(self, chart)
+
+
+class Truth:
+    """A world seen as a chart: its p_max and p_min (and their ratio), every other quantity
+    the chart's. Only the simulated rig's builds read it."""
+
+    def __init__(self, world: World, chart):
+        self.world, self.chart = world, chart
+
+    def value(self, name: str, theta_deg, ts_over_ro):
+        if name in ("p_max", "p_min", "p_ratio"):
+            p_max, p_min = self.world.thresholds(self.chart, theta_deg, ts_over_ro)
+            return {"p_max": p_max, "p_min": p_min}.get(name, p_min / p_max)
+        return self.chart.value(name, theta_deg, ts_over_ro)
+
 
 _FACTORS: dict = {}
 

@@ -124,6 +124,33 @@ def write_report(path: Path, report: dict) -> None:
         + ("exactly as designed" if doc["nominal"] else f"drawn with seed {doc['seed']}")
         + ".</p>")
     parts.append("<p>Melody: " + html.escape(" ".join(doc["intended"])) + "</p>")
+    if doc.get("world", "chart") != "chart":
+        parts.append(f"<p>Simulated world <code>{html.escape(doc['world'])}</code>: the "
+                     "actuators are built from a truth that is not the model's chart "
+                     "(docs/calibration.md).</p>")
+    rounds = doc.get("rounds") or []
+    if len(rounds) > 1:
+        parts.append("<h2>Rounds: design, build, measure, calibrate</h2>")
+        rows = []
+        for r in rounds:
+            y = r.get("yield")
+            here = Path(r["report"]).parent.name if r is not rounds[-1] else None
+            rows.append([str(r["round"]),
+                         html.escape(Path(r["calibration"]).name) if r["calibrated"]
+                         else "the model's chart",
+                         "every note" if r["correct"] else
+                         (f"no: step {r['stopped']['step']} ({html.escape(r['stopped']['what'])})"
+                          if r.get("stopped") else f"no ({r['played']} notes sounded)"),
+                         "—" if not y else f"{100 * y[0]:.1f} % [{100 * y[1]:.1f}, "
+                                           f"{100 * y[2]:.1f}]",
+                         f'<a href="{html.escape(here)}/report.html">{html.escape(here)}</a>'
+                         if here else "below"])
+        parts.append(_table(["round", "designed on", "played", "yield (95 %)", "its report"],
+                            rows))
+        parts.append("<p>Each round after the first is designed on the chart calibrated by "
+                     "every actuator measured before it (<code>design calibrate</code>); the "
+                     "yield's builds take their thresholds from the world's truth. The rest "
+                     "of this page is the last round.</p>")
     parts.append("<h2>1. Threshold orderings (S7)</h2>")
     if doc.get("s_max"):
         parts.append(f"<p>s<sub>max</sub> {' &lt; '.join(map(str, doc['s_max']))}<br>"

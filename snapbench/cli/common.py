@@ -33,6 +33,13 @@ JSON = click.option("--json", "as_json", is_flag=True, help="Print one JSON obje
 STUDY = click.option("--study", type=click.Path(dir_okay=False),
                       help="Study dataset JSON (default: the shipped design/data one).")
 RO = click.option("--ro", "ro_text", default="10mm", show_default=True, help="Radius r_o.")
+CATALOG = click.option("--catalog", "catalog", default="catalog.sqlite", show_default=True,
+                       type=click.Path(dir_okay=False),
+                       help="The run catalog (SQLite; keep it on a local disk).")
+CALIBRATION = click.option("--calibration", type=click.Path(dir_okay=False), default=None,
+                           help="A calibrated chart (`design calibrate --out CAL.json`): p_max "
+                                "and p_min corrected by measured actuators, with their "
+                                "uncertainty.")
 
 
 def midi_voice(fn):

@@ -11,8 +11,8 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, read_number
-from .common import (EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm, midi_voice,
-                     pressure_kpa, read_melody)
+from .common import (CALIBRATION, EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm,
+                     midi_voice, pressure_kpa, read_melody)
 
 STEPS = 6
 
@@ -79,12 +79,17 @@ def _write(report: dict) -> None:
     write_report(report["doc"]["report"], report)
 
 
-def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
-    """Stop the chain at ``step``: the report says where and why; exit status 1."""
+def _stop(report: dict, as_json: bool, step: int, what: str, why: str, top=None) -> None:
+    """Stop the chain at ``step``: the report says where and why; exit status 1. ``top``: the
+    demo's own report, when ``report`` is an earlier round's (it says the round stopped)."""
     doc = report["doc"]
     doc.update(correct=False, stopped={"step": step, "what": what, "reason": why})
     click.echo(f"step {step}/{STEPS} ({what}): {why}", err=True)
     _write(report)
+    if top is not None and top is not report:
+        top["doc"].update(correct=False, stopped={**doc["stopped"], "report": doc["report"]})
+        _write(top)
+        doc = top["doc"]
     if as_json:
         click.echo(json.dumps(doc))
     sys.exit(EXIT_NO_SOLUTION)
@@ -130,11 +135,19 @@ def _stop(report: dict, as_json: bool, step: int, what: str, why: str) -> None:
 @click.option("--out", "folder", required=True, type=click.Path(file_okay=False),
               help="Folder for the run files, figures, MIDI and report.html (created).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier demo in --out.")
+@click.option("--world", "world_name", default="chart", show_default=True,
+              type=click.Choice(["chart", "paper", "paper-sharp"]),
+              help="What the simulated actuators really do (docs/calibration.md): the chart, or "
+                   "a world where the model is wrong.")
+@click.option("--rounds", default=None, type=click.IntRange(1, 5),
+              help="Design-build-measure rounds, each designed on the chart calibrated by the "
+                   "rounds before it [default: 1 in the chart's world, else 2].")
+@CALIBRATION
 @JSON
 @STUDY
 def demo(melody, notes_text, midi, track, channel, material, ro_text, placement, g_text, mach_text,
          align_text, nominal, seed, builds, workers, scheduler, play_text, supply_text,
-         pv_cycles, step_s, folder, overwrite, as_json, study):
+         pv_cycles, step_s, folder, overwrite, world_name, rounds, calibration, as_json, study):
     """The paper's chain on the simulated rig, end to end (S8, docs/closed-loop.md):
 
     \b
@@ -149,6 +162,14 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     6. the yield: --yield builds of both placements on the same draws, the share that plays
        the melody exactly, with a 95 % interval and the pairs that fail most.
 
+    --world paper (or paper-sharp) builds the actuators from a world where the model is
+    wrong; then by default the demo runs two rounds: the first designed on the model's
+    chart, the second on the chart calibrated by the first round's characterisations
+    (`design calibrate`, FOLDER/calibration-1.json), each built, measured and played; the
+    earlier rounds' files go to FOLDER/round-K/, the last round's to FOLDER, and the report
+    shows every round. --calibration designs the first round on a calibrated chart already.
+    A round whose performance fails still calibrates the next.
+
     Writes FOLDER/report.html (one self-contained file: the chart with the designs, the
     Preisach plane, the measured PV curves, the performance against the melody, the yield,
     the MIDI) beside the run files and figures. A melody no orderings play stops after step
@@ -158,7 +179,7 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     Exit status: 0 the melody played exactly, 1 stopped or a note wrong, 2 bad input.
     """
     from ..design import closedloop as cl
-    from ..design.demonstrator import MATERIALS, DemonstratorError
+    from ..design.demonstrator import MATERIALS
     from ..design.sequence import solver as sequence
     from .design_shell import load_chart
 
@@ -185,7 +206,7 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {folder}: is a file; give a folder")
     earlier = [p.name for p in (out.glob("*") if out.is_dir() else ())
-               if p.name == "report.html" or p.name.startswith("piano.")]
+               if p.name == "report.html" or p.name.startswith(("piano.", "round-"))]
     if earlier and not overwrite:
         raise BadInput(f"--out {folder} holds an earlier demo ({', '.join(sorted(earlier)[:3])}"
                        f"{', ...' if len(earlier) > 3 else ''}): choose another folder or pass "
@@ -194,13 +215,26 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise BadInput(f"--out {folder}: cannot create it ({e.strerror or e})") from None
-    chart = load_chart(study)
+    # the rounds' catalog indexes this demo's runs only (an earlier demo's are being replaced)
+    (out / "catalog.sqlite").unlink(missing_ok=True)
+    base = load_chart(study)
+    chart = base
+    if calibration:
+        from ..design.calibration import Calibration
+
+        chart = Calibration.load(calibration).chart(base, material)
+    truth = base
+    if world_name != "chart":
+        from ..mocks.worlds import world
+
+        truth = world(world_name).truth(base)
+    n_rounds = rounds or (1 if world_name == "chart" else 2)
     g_kpa = MATERIALS[material]
     say = lambda s: click.echo(s, err=True)  # noqa: E731
     doc: dict = {"intended": list(notes), "played": [], "correct": False,
                  "material": material, "g_kpa": g_kpa, "ro_mm": ro, "placement": placement,
                  "tolerances": vars(tol), "nominal": nominal, "seed": seed,
-                 "report": str(out / "report.html")}
+                 "world": world_name, "report": str(out / "report.html"), "rounds": []}
     report = {"doc": doc, "figures": {}, "chart": chart, "folder": out}
 
     # 1. qualitative design
@@ -215,47 +249,123 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     say(f"step 1/{STEPS} (orderings): s_max {' < '.join(map(str, sol.s_max))}; "
         f"s_min {' < '.join(map(str, sol.s_min))}")
 
+    ctx = dict(notes=notes, sol=sol, material=material, g_kpa=g_kpa, ro=ro, tol=tol,
+               placement=placement, nominal=nominal, seed=seed, builds=builds,
+               workers=workers, scheduler=scheduler, play_gap=play_gap, supply=supply,
+               pv_cycles=pv_cycles, step_s=step_s, overwrite=overwrite, truth=truth,
+               world=world_name, as_json=as_json, say=say, top=report)
+    cal_path = calibration
+    for k in range(1, n_rounds + 1):
+        final = k == n_rounds
+        if n_rounds > 1:
+            say(f"round {k}/{n_rounds}: designed on the "
+                + (f"chart calibrated by {cal_path}" if cal_path else "model's chart"))
+        if final:
+            rdoc, rreport = doc, report
+        else:  # an earlier round: its own files, figures and page in FOLDER/round-K
+            sub = out / f"round-{k}"
+            sub.mkdir(exist_ok=True)
+            rdoc = {key: doc[key] for key in ("intended", "played", "correct", "material",
+                                              "g_kpa", "ro_mm", "placement", "tolerances",
+                                              "nominal", "seed", "world", "s_max", "s_min")}
+            rdoc["report"] = str(sub / "report.html")
+            rreport = {"doc": rdoc, "figures": {}, "chart": chart, "folder": sub}
+        rreport["chart"] = chart
+        rdoc["calibration"] = cal_path
+        _round(rreport, ctx, chart, k, final)
+        doc["rounds"].append({"round": k, "calibrated": cal_path is not None,
+                              "calibration": cal_path, "correct": bool(rdoc.get("correct")),
+                              "played": len(rdoc.get("played", [])),
+                              "yield": rdoc.get("yield", {}).get(placement),
+                              "stopped": rdoc.get("stopped"), "report": rdoc["report"],
+                              "design": [{x: a[x] for x in ("name", "theta_deg", "ts_over_ro")}
+                                         for a in rdoc.get("designs", {}).get(placement, [])]})
+        if not final:
+            _write(rreport)
+            cal_path = str(out / f"calibration-{k}.json")
+            chart = _recalibrate(base, out, k, material, cal_path, say)
+    doc["seconds"] = round(time.monotonic() - t0, 1)
+    _write(report)
+    if as_json:
+        click.echo(json.dumps(doc))
+    else:
+        _show(doc)
+    if not doc["correct"]:
+        sys.exit(EXIT_NO_SOLUTION)
+
+
+def _recalibrate(base, out: Path, k: int, material: str, cal_path: str, say):
+    """Index the PV runs of rounds 1 to ``k`` into FOLDER/catalog.sqlite and calibrate the
+    chart on them (as `runs index` and `design calibrate` do): the next round's chart."""
+    from ..design.calibration import calibrate
+    from ..records.catalog import connect, index, select
+
+    con = connect(out / "catalog.sqlite")
+    try:
+        index(con, [out / f"round-{j}" for j in range(1, k + 1)])
+        rows = select(con, "protocol = pv")
+    finally:
+        con.close()
+    cal = calibrate(rows, base)
+    cal.save(base, cal_path)
+    f = cal.fields[material]
+    say(f"calibrated on {len(cal.measurements)} measured actuators -> {cal_path} (p_min/G "
+        f"discrepancy amplitude {f['p_min'].amplitude:.2g})")
+    return cal.chart(base, material)
+
+
+def _round(report: dict, c: dict, chart, k: int, final: bool) -> None:
+    """Steps 2-6 of one round on ``chart`` into ``report["folder"]``; a stop before anything
+    is measured ends the demo (as :func:`_stop`), a performance that fails does not."""
+    from ..design import closedloop as cl
+    from ..design.demonstrator import DemonstratorError
+
+    doc, out, say = report["doc"], report["folder"], c["say"]
+    sol, ro, tol, g_kpa = c["sol"], c["ro"], c["tol"], c["g_kpa"]
+    placement, seed = c["placement"], c["seed"]
     # 2. placement and geometry
     inset = tol.reach(ro)
     designs, why = {}, {}
     try:
         designs["rules"], relax, floor = cl.rules_placement(
-            chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=supply, inset=inset,
-            play_gap_kpa=play_gap)
+            chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=c["supply"], inset=inset,
+            play_gap_kpa=c["play_gap"])
         doc.update(rules_relaxed=relax, rules_floor_kpa=floor)
     except DemonstratorError as e:
         why["rules"] = str(e)
     try:
         designs["robust"] = cl.robust_placement(chart, sol.s_max, sol.s_min, g_kpa, ro, tol,
-                                                gap_kpa=play_gap, supply_kpa=supply,
+                                                gap_kpa=c["play_gap"], supply_kpa=c["supply"],
                                                 start=designs.get("rules"))
     except DemonstratorError as e:
         why["robust"] = str(e)
     if placement not in designs:
-        _stop(report, as_json, 2, "placement", f"the thresholds cannot be placed: "
-              f"{why[placement]}; nothing was built and nothing moved")
+        _stop(report, c["as_json"], 2, "placement", f"the thresholds cannot be placed: "
+              f"{why[placement]}; nothing was built and nothing moved", c["top"])
     acts = designs[placement]
-    doc["designs"] = {k: [a.__dict__ for a in v] for k, v in designs.items()}
+    doc["designs"] = {name: [a.__dict__ for a in v] for name, v in designs.items()}
     relaxed = (f" (sensitivity limits x{doc['rules_relaxed']:g})"
                if doc.get("rules_relaxed", 1) != 1 else "")
     say(f"step 2/{STEPS} (placement, {placement}{relaxed if placement == 'rules' else ''}): "
         + ", ".join(f"{a.name} {a.p_max_kpa:.1f}/{a.p_min_kpa:.1f} kPa" for a in acts))
 
-    # 3. manufacture
-    draws = cl.Draws.sample(1, len(acts), seed)
-    built = cl.build(chart, acts, g_kpa, ro, cl.Tolerances.none() if nominal else tol, draws)
+    # 3. manufacture: each round casts anew (round 1 keeps the seed's draws as before)
+    draws = cl.Draws.sample(1, len(acts), seed if k == 1 else _round_seed(seed, k))
+    built = cl.build(c["truth"], acts, g_kpa, ro, cl.Tolerances.none() if c["nominal"] else tol,
+                     draws)
     from ..instruments.config import load
 
     cfg = _keys_for(load("sim"), [a.name for a in acts])
     models, truth = {}, {}
     for i, a in enumerate(acts):
         pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
-        models[a.name] = _curve(chart, built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax,
-                                pmin, cfg.valve.max_kpa, float(built.g_kpa[0, i]))
+        models[a.name] = _curve(chart.base if hasattr(chart, "base") else chart,
+                                built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax, pmin,
+                                cfg.valve.max_kpa, float(built.g_kpa[0, i]))
         truth[a.name] = {"p_max": pmax, "p_min": pmin, "g_kpa": float(built.g_kpa[0, i]),
                          "theta_deg": float(built.theta_deg[0, i]),
                          "ts_over_ro": float(built.ts_over_ro[0, i])}
-    say(f"step 3/{STEPS} (manufacture{', nominal' if nominal else f', seed {seed}'}): G "
+    say(f"step 3/{STEPS} (manufacture{', nominal' if c['nominal'] else f', seed {seed}'}): G "
         + ", ".join(f"{n} {t['g_kpa']:.0f}" for n, t in truth.items()) + " kPa")
 
     # 4. characterisation
@@ -264,17 +374,20 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     from ..records.actuators import RI_OVER_RO, Actuator
 
     perf = out / "piano.h5"
+    batch = f"demo-{seed}" if k == 1 else f"demo-{seed}-r{k}"
     # what the bench knows of each casting: the designed geometry, the material, the batch
-    records = {a.name: Actuator(id=f"demo-{a.name}", theta_s_deg=a.theta_deg,
-                                t_s_mm=a.ts_over_ro * ro, r_o_mm=ro, r_i_mm=RI_OVER_RO * ro,
-                                material=material, batch=f"demo-{seed}").to_json() for a in acts}
-    th, line = characterise_sim(cfg, models, str(perf), pv_cycles, True, overwrite,
+    records = {a.name: Actuator(id=f"demo-{a.name}" + ("" if k == 1 else f"-r{k}"),
+                                theta_s_deg=a.theta_deg, t_s_mm=a.ts_over_ro * ro, r_o_mm=ro,
+                                r_i_mm=RI_OVER_RO * ro, material=c["material"],
+                                batch=batch).to_json() for a in acts}
+    th, line = characterise_sim(cfg, models, str(perf), c["pv_cycles"], True, c["overwrite"],
                                 actuators=records,
-                                simulated={n: {"built": t} for n, t in truth.items()})
+                                simulated={n: {"built": t, "world": c["world"]}
+                                           for n, t in truth.items()})
     lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
     if lost:
-        _stop(report, as_json, 4, "characterisation", f"the PV runs of {', '.join(lost)} found no "
-              "p_max or p_min (their run files say more)")
+        _stop(report, c["as_json"], 4, "characterisation", f"the PV runs of {', '.join(lost)} "
+              "found no p_max or p_min (their run files say more)", c["top"])
     doc["actuators"] = [{"name": a.name, "record": records[a.name],
                          "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
                          "p_max_kpa_design": a.p_max_kpa, "p_min_kpa_design": a.p_min_kpa,
@@ -290,23 +403,25 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
         + " kPa")
 
     # 5. the performance (a refusal is reported, and the yield still computed)
-    outcome = _perform(report, notes, th, line, cfg, perf, play_gap, step_s, say)
-    # 6. the yield
-    if builds:
-        _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds,
-               seed, workers, scheduler, out, say)
-    doc["seconds"] = round(time.monotonic() - t0, 1)
-    _write(report)
-    if as_json:
-        click.echo(json.dumps(doc))
-    else:
-        _show(doc)
-    if outcome is None or not doc["correct"]:
-        sys.exit(EXIT_NO_SOLUTION)
+    _perform(report, c["notes"], th, line, cfg, perf, c["play_gap"], c["step_s"], say)
+    # 6. the yield: builds of the world's truth, judged by the chain
+    if c["builds"]:
+        _yield(report, chart, designs, c["notes"], sol, g_kpa, ro, tol, c["play_gap"],
+               c["supply"], c["builds"], seed, c["workers"], c["scheduler"], out, say,
+               truth=c["truth"])
+
+
+def _round_seed(seed: int, k: int) -> int:
+    """Round k's casting seed: independent of round 1's (``seed``) and of the yield's."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
 
 
 def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds, seed,
-           workers, scheduler, out: Path, say) -> None:
+           workers, scheduler, out: Path, say, truth=None) -> None:
+    """The yield of each placement: ``builds`` builds whose thresholds are ``truth``'s (the
+    simulated world's; default the chart's), the same draws for every placement and round."""
     from ..design import closedloop as cl
 
     draws = cl.Draws.sample(builds, len(sol.s_max), seed + 1)
@@ -319,7 +434,7 @@ def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply,
             total=builds * len(designs), unit="build", desc="yield", leave=False,
             disable=builds < cl.IN_PROCESS_BELOW) as bar:
         for name, acts in designs.items():
-            b = cl.build(chart, acts, g_kpa, ro, tol, draws)
+            b = cl.build(truth if truth is not None else chart, acts, g_kpa, ro, tol, draws)
             results[name] = cl.yield_of(notes, acts, b, sol.s_max, sol.s_min, tol=tol,
                                         gap_kpa=play_gap, high_kpa=supply, executor=ex,
                                         progress=bar.update).as_dict()
@@ -369,6 +484,13 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
 
 def _show(doc: dict) -> None:
     n = len(doc["intended"])
+    if len(doc.get("rounds", [])) > 1:
+        for r in doc["rounds"]:
+            y = r.get("yield")
+            click.echo(f"round {r['round']} ({'calibrated' if r['calibrated'] else 'model chart'}"
+                       f"): {'played exactly' if r['correct'] else 'did not play'}"
+                       + (f"; yield {100 * y[0]:.1f} % [{100 * y[1]:.1f}, {100 * y[2]:.1f}]"
+                          if y else ""))
     click.echo(f"{'played' if doc['correct'] else 'did not play'} {n} notes"
                + (" exactly" if doc["correct"] else f" ({len(doc['played'])} sounded)")
                + f"; {doc['placement']} placement, {doc['material']}")

@@ -12,8 +12,8 @@ import click
 
 from ..design.shell.geometry import DEFAULT_MESH
 
-from .common import (BadInput, JSON, RO, STUDY, checked, design, length_mm, pressure_kpa, quantity,
-                     writable_file)
+from .common import (CALIBRATION, BadInput, JSON, RO, STUDY, checked, design, length_mm,
+                     pressure_kpa, quantity, writable_file)
 
 
 @design.command("simulate", short_help="One PV cycle of the axisymmetric shell model (S4).")
@@ -198,14 +198,16 @@ def design_study(grid_name, theta_axis, ts_axis, mesh, workers, scheduler, cache
         click.echo(f"  failed ({r['theta_deg']} deg, {r['ts_over_ro']}): {r['reason']}")
 
 
-def load_chart(study):
+def load_chart(study, calibration=None, material=None):
+    """The study's chart, calibrated by CAL.json for ``material`` where one is given."""
+    from ..design.calibration import Calibration
     from ..design.chart import Chart, ChartError
 
     try:
-        return Chart.load(study)
+        chart = Chart.load(study)
+        return Calibration.load(calibration).chart(chart, material) if calibration else chart
     except ChartError as e:
         raise BadInput(str(e)) from None
-
 
 
 
@@ -216,9 +218,14 @@ def load_chart(study):
               show_default=True, help="Chart(s) to draw: p_max, p_min, dv, dv_min, dy, du, "
               "p_ratio, dv_ratio, dpdf; or all.")
 @click.option("--g", "g_text", default=None, help="Material G, to label the inset in kPa.")
+@CALIBRATION
+@click.option("--material", default=None, type=click.Choice(["pdms", "dragon-skin-30"]),
+              help="The calibration's material (default: its only one).")
 @STUDY
-def design_chart(out, quantities, g_text, study):
-    """The selection chart (S6.1, Fig. 3B / S17-S20) from the study dataset."""
+def design_chart(out, quantities, g_text, calibration, material, study):
+    """The selection chart (S6.1, Fig. 3B / S17-S20) from the study dataset. With
+    --calibration, p_max and p_min as calibrated by measured actuators, with contours of their
+    standard deviation (dotted) and the measured actuators (triangles)."""
     from ..design.chart import QUANTITIES
     from ..design.figures import plot_chart
 
@@ -227,7 +234,7 @@ def design_chart(out, quantities, g_text, study):
     bad = [q for q in qs if q not in QUANTITIES]
     if bad:
         raise BadInput(f"unknown --quantity {', '.join(bad)}: one of {', '.join(QUANTITIES)}")
-    chart = load_chart(study)
+    chart = load_chart(study, calibration, material)
     g_kpa = pressure_kpa(g_text, "--g", positive=True) if g_text else None
     plot_chart(chart, out, quantities=qs, g_kpa=g_kpa)
     click.echo(f"{out}: {', '.join(qs)} over {len(chart.points)} study points "
@@ -250,13 +257,17 @@ FOLD_WARN = 0.5  # from this (smoothed) share of folded p_min states, invert war
                    "thresholds are within 1 % (a PV cycle per iteration, at the study's mesh).")
 @click.option("--workers", default=2, show_default=True, type=click.IntRange(1, 256),
               help="Processes for --refine.")
+@CALIBRATION
+@click.option("--material", default=None, type=click.Choice(["pdms", "dragon-skin-30"]),
+              help="The calibration's material (default: its only one).")
 @JSON
 @STUDY
 def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text, refine,
-                  workers, as_json, study):
+                  workers, calibration, material, as_json, study):
     """Geometries with target thresholds: every contour intersection (S6.2), or with target
     isochoric volumes also G and r_o (S6.3). Unreachable targets exit 2 with the range.
-    --refine then simulates each design and corrects it until the model agrees."""
+    --refine then simulates each design and corrects it until the model agrees (with
+    --calibration: the model plus the calibrated discrepancy at each trial geometry)."""
     from dataclasses import asdict, replace
 
     from ..analysis.importers import VOLUME_UNITS
@@ -266,7 +277,7 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
     pmin = pressure_kpa(pmin_text, "--pmin")
     if not pmax > 0 or not pmin < pmax:
         raise BadInput(f"targets need 0 < p_max and p_min < p_max (got {pmax:g} and {pmin:g} kPa)")
-    chart = load_chart(study)
+    chart = load_chart(study, calibration, material)
     four = dvmax_text is not None or dvmin_text is not None
     if refine and four:
         raise BadInput("--refine takes the S6.2 targets (--g), not --dvmax/--dvmin")
@@ -352,11 +363,13 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
               help="Also draw the chart with the actuators marked (Fig. S25): .png or .svg.")
 @click.option("--preisach", type=click.Path(dir_okay=False),
               help="Also draw the thresholds in the Preisach plane (Fig. 4D): .png or .svg.")
+@CALIBRATION
 @JSON
 @STUDY
-def design_actuators(melody, material, ro_text, supply_text, gap_text, out, preisach, as_json,
-                     study):
-    """The piano demonstrator's actuators (S8): orderings, thresholds, geometries."""
+def design_actuators(melody, material, ro_text, supply_text, gap_text, out, preisach,
+                     calibration, as_json, study):
+    """The piano demonstrator's actuators (S8): orderings, thresholds, geometries (with
+    --calibration, on the chart calibrated for --material)."""
     from ..design.sequence import melodies, solver as sequence
     from ..design.demonstrator import MATERIALS, DemonstratorError, design_actuators
 
@@ -371,7 +384,7 @@ def design_actuators(melody, material, ro_text, supply_text, gap_text, out, prei
         writable_file(out, "--out", (".png", ".svg"))
     if preisach:
         writable_file(preisach, "--preisach", (".png", ".svg"))
-    chart = load_chart(study)
+    chart = load_chart(study, calibration, material)
     supply = pressure_kpa(supply_text, "--supply", positive=True)
     try:
         acts = design_actuators(chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=supply,

@@ -7,11 +7,7 @@ import json
 
 import click
 
-from .common import BadInput, JSON, cli
-
-CATALOG = click.option("--catalog", "catalog", default="catalog.sqlite", show_default=True,
-                       type=click.Path(dir_okay=False),
-                       help="The run catalog (SQLite; keep it on a local disk).")
+from .common import CATALOG, BadInput, JSON, cli
 
 
 @cli.group(short_help="Run files as a collection: a catalog, and old files rewritten.")
