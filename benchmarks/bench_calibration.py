@@ -3,11 +3,12 @@ chain on the simulated rig: `demo` builds and measures, `runs index` and `design
 fit, `run pv --world` measures what `--suggest` proposes.
 
 1. Held-out error. 20 geometries drawn uniformly (seed 0) from the region where Ode to Joy's
-   designs lie (the demo's first-round placements, each +/- 5 deg and +/- 0.02 in t_s/r_o)
-   and 20 from the whole chart, in `paper` and `paper-sharp`. The baseline is the model's
+   designs lie (the placements of both rounds of `demo --world W`, each +/- 5 deg and
+   +/- 0.02 in t_s/r_o) and 20 from the whole chart, in `paper` and `paper-sharp`. The baseline is the model's
    chart; then the chart calibrated on the 6 actuators of one demo round (seed 0), then on
-   those plus the 6 that `design calibrate --suggest 6 --melody ode-to-joy` proposes, and
-   (reported beside them) plus the 6 it proposes without a melody. Reported: p_min/G's
+   those plus the 6 that `design calibrate --suggest 6 --melody ode-to-joy` proposes (where
+   the redesign lies), and (reported beside them) plus the 6 it proposes without a melody
+   (over the whole chart), or 6 random geometries of the chart the rig can measure. Reported: p_min/G's
    error, how many are within 0.003 G, and how many the 90 % intervals cover.
 2. What to mould next, over --seeds seeds (demo seeds 0..N-1, none chosen), in `paper`: the
    yield of the redesign (1,000 builds from the world's truth, robust placement on the
@@ -40,9 +41,11 @@ G, RO, K, BUILDS = 701.0, 10.0, 6, 1000
 WITHIN, Z90 = 0.003, 1.6449
 
 
-def cli(*args, cwd=None) -> dict | None:
+def cli(*args, cwd=None, refused_ok=False) -> dict | None:
     p = subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True, cwd=cwd,
                        timeout=1800)
+    if p.returncode == 2 and refused_ok:
+        return {"refused": p.stderr.strip()}
     if p.returncode not in (0, 1):
         raise RuntimeError(f"{' '.join(map(str, args))}: {p.stderr[-800:]}")
     out = p.stdout.strip().splitlines()
@@ -68,24 +71,38 @@ def design_region(chart, acts, n: int, seed: int) -> np.ndarray:
     return np.array(out)
 
 
-def whole_chart(chart, n: int, seed: int) -> np.ndarray:
+def whole_chart(chart, n: int, seed: int, measurable: bool = False) -> np.ndarray:
+    """n geometries uniform over the chart's region; ``measurable``: only those the rig can
+    characterise by the model's chart (as `--suggest` keeps to by the calibrated one)."""
+    from snapbench.protocols.pv import PVParams
+
+    pv = PVParams()
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n:
         a = rng.uniform(chart.theta_axis[0], chart.theta_axis[-1])
         b = rng.uniform(chart.ts_axis[0], chart.ts_axis[-1])
-        if np.isfinite(chart.value("p_min", a, b)):
-            out.append((a, b))
+        if not np.isfinite(chart.value("p_min", a, b)):
+            continue
+        if measurable and not (G * chart.value("p_max", a, b) <= 0.85 * 60.0 and
+                               chart.value("dv", a, b) * RO ** 3
+                               <= pv.draw_ul / pv.precondition_factor / 1.05):
+            continue
+        out.append((a, b))
     return np.array(out)
 
 
-def measure(world: str, geoms, batch: str, folder: Path, catalog: Path) -> None:
-    """A simulated PV run of an actuator built exactly at each geometry (run pv --world)."""
+def measure(world: str, geoms, batch: str, folder: Path, catalog: Path) -> int:
+    """A simulated PV run of an actuator built exactly at each geometry (run pv --world);
+    returns how many the rig refused (its truth beyond the ceiling or the stroke)."""
+    refused = 0
     for i, (th, ts) in enumerate(geoms):
         out = folder / f"{batch}-{i}.h5"
-        cli("run", "pv", "--out", out, "--yes", "--world", world, "--catalog", catalog,
-            "--actuator", f"id={batch}-{i} theta={th:.4f} ts={ts * RO:.5f}mm ro={RO:g}mm "
-                          f"material=pdms batch={batch}")
+        r = cli("run", "pv", "--out", out, "--yes", "--world", world, "--catalog", catalog,
+                "--actuator", f"id={batch}-{i} theta={th:.4f} ts={ts * RO:.5f}mm ro={RO:g}mm "
+                              f"material=pdms batch={batch}", refused_ok=True)
+        refused += bool(r and "refused" in r)
+    return refused
 
 
 def calibrate(catalog: Path, out: Path, *extra) -> dict:
@@ -158,10 +175,11 @@ def one_seed(args) -> dict:
             cli("runs", "index", tmp / "demo", "--catalog", cat)
             geoms = [(float(s["theta_deg"]), float(s["ts_over_ro"])) for s in sugg]
             (tmp / arm).mkdir()
-            measure(world_name, geoms, f"{arm}{seed}", tmp / arm, cat)
+            refused = measure(world_name, geoms, f"{arm}{seed}", tmp / arm, cat)
             cal = tmp / f"cal-{arm}.json"
             doc = calibrate(cat, cal)
             res[arm] = {"geometries": geoms, "measurements": doc["measurements"],
+                        "refused": refused,
                         "held_out": errors(cal, chart, world_name, sets),
                         "yield": yield_after(cal, chart, world_name, seed)}
     res["seconds"] = time.perf_counter() - t0
@@ -181,16 +199,21 @@ def main() -> None:
 
     chart = Chart.load()
     t0 = time.perf_counter()
-    # the demo's first-round placement is the same for every seed (only the casting differs)
-    with tempfile.TemporaryDirectory() as tmp:
-        d = cli("demo", "--rounds", "1", "--yield", 0, "--out", Path(tmp) / "d", "--json",
-                "--world", "paper")
-    sets = {"region": design_region(chart, d["designs"]["robust"], 20, 0),
-            "whole": whole_chart(chart, 20, 0)}
+    # where Ode to Joy's designs lie: the placements of both rounds of `demo --world W`
+    # (seed 0; the first round's is the model chart's, the same for every seed)
+    sets, first = {}, {}
+    for w in ("paper", "paper-sharp"):
+        with tempfile.TemporaryDirectory() as tmp:
+            d = cli("demo", "--yield", 0, "--out", Path(tmp) / "d", "--json", "--world", w)
+        placements = [a for r in d["rounds"] for a in r["design"]]
+        first[w] = d["rounds"][0]["correct"]
+        sets[w] = {"region": design_region(chart, placements, 20, 0),
+                   "whole": whole_chart(chart, 20, 0)}
     rng = np.random.default_rng(12345)
-    rand = [whole_chart(chart, K, int(rng.integers(2**31))) for _ in range(args.seeds)]
-    jobs = [(w, 0, rand[0], sets) for w in ("paper", "paper-sharp")]
-    jobs += [("paper", s, rand[s], sets) for s in range(1, args.seeds)]
+    rand = [whole_chart(chart, K, int(rng.integers(2**31)), measurable=True)
+            for _ in range(args.seeds)]
+    jobs = [(w, 0, rand[0], sets[w]) for w in ("paper", "paper-sharp")]
+    jobs += [("paper", s, rand[s], sets["paper"]) for s in range(1, args.seeds)]
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(one_seed, jobs))
 
@@ -199,7 +222,7 @@ def main() -> None:
     cols = ("model", "after_demo", "melody", "sd", "random")
     print(f"{'world':12} {'set':7} " + " ".join(f"{c:>30}" for c in cols))
     for r in results[:2]:
-        for name in sets:
+        for name in ("region", "whole"):
             cells = [_cell(r["model"][name])] + [_cell(r[c]["held_out"][name])
                                                  for c in cols[1:]]
             print(f"{r['world']:12} {name:7} " + " ".join(f"{c:>30}" for c in cells))

@@ -509,6 +509,8 @@ class CalibratedChart(Chart):
 # --- what to build next ----------------------------------------------------------------------
 
 SUGGEST_RASTER = 41  # candidates and targets: the chart's region on an n x n raster
+# with a melody: where a redesign may move each of its actuators (deg, t_s/r_o)
+NEIGHBOURHOOD = (5.0, 0.02)
 MIN_SEPARATION = 0.02  # normalised: a suggestion stays this far from any measured geometry
 
 
@@ -525,25 +527,46 @@ def _posterior_cov(gp, A: np.ndarray, B: np.ndarray) -> np.ndarray:
 class Suggestion:
     theta_deg: float
     ts_over_ro: float
-    gain: float  # the expected gain of measuring it, after the ones before it
-    before: float  # the objective before and after (yield share, or mean sd in p/G)
+    gain: float  # the fall of the mean sd (p/G) where it is weighed, after the ones before
+    before: float  # that mean sd before and after measuring this one
     after: float
+    yield_before: float | None = None  # with a melody: its design's expected yield
+    yield_after: float | None = None
+
+
+def neighbourhood(chart: Chart, design, theta_deg, ts_over_ro) -> np.ndarray:
+    """Where a redesign may move the design's actuators: within :data:`NEIGHBOURHOOD` of any
+    of them (boolean, per geometry)."""
+    th = np.array([a.theta_deg for a in design["acts"]])
+    ts = np.array([a.ts_over_ro for a in design["acts"]])
+    x, y = np.asarray(theta_deg, float), np.asarray(ts_over_ro, float)
+    return np.any((np.abs(x[..., None] - th) <= NEIGHBOURHOOD[0])
+                  & (np.abs(y[..., None] - ts) <= NEIGHBOURHOOD[1]), axis=-1)
 
 
 def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_RASTER,
-            ro_mm: float = 10.0) -> list[Suggestion]:
-    """``k`` geometries whose measurement would most improve the calibration, greedily, each
-    with its expected gain given the ones before it (a GP's variance does not depend on the
-    values to be measured, so the gains are known before anything is moulded).
+            ro_mm: float = 10.0, max_p_max_over_g: float | None = None,
+            max_dv_over_ro3: float | None = None) -> list[Suggestion]:
+    """``k`` geometries whose measurement would most reduce the chart's uncertainty where it
+    matters, greedily, each with its expected gain given the ones before it (a GP's variance
+    does not depend on the values to be measured, so the gains are known before anything is
+    moulded).
 
-    Without ``design``: most reduce the chart's uncertainty where it is largest: the mean
-    posterior standard deviation of p_max/G and p_min/G over the region's raster; the gain is
-    its fall, p/G. With ``design``,
-    a dict ``{"acts", "s_max", "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}`` (a
-    placement on this chart): most raise its yield's smooth estimate
-    (:func:`.closedloop.log_yield_estimate`, whose scatter includes the chart's); the gain is
-    the rise of that estimate. No suggestion lies within :data:`MIN_SEPARATION` of a
-    measured geometry or of another suggestion."""
+    Where it matters: without ``design``, the whole region; with one (a dict ``{"acts",
+    "s_max", "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}``, a placement on this chart),
+    the :func:`neighbourhood` of its actuators, where its redesign on the new calibration will
+    lie: making the chart sure there is what makes the redesign play (the design's own
+    geometries alone would leave the chart unsure where the redesign moves them). The
+    objective is the mean posterior standard deviation of p_max/G and p_min/G over that part
+    of the raster; with a design each suggestion also carries the design's expected yield
+    before and after (:class:`.closedloop.YieldEstimate`, whose scatter includes the chart's).
+
+    No suggestion lies within :data:`MIN_SEPARATION` of a measured geometry or of another
+    suggestion, and each can be measured: its calibrated p_max/G at most
+    ``max_p_max_over_g`` (the rig's ceiling over G) and its snap volume dV_max/r_o^3 at most
+    ``max_dv_over_ro3`` (the syringe's stroke), where given."""
+    from dataclasses import replace as _replace
+
     from .closedloop import Tolerances, YieldEstimate, spread
 
     if k < 1:
@@ -551,11 +574,16 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
     T, S, P = chart.base.field("p_max", n)
     inside = np.isfinite(P) & np.isfinite(chart.base.field("p_min", n)[2])
     cand = np.column_stack([T[inside], S[inside]])
-    cu, cv = chart.normalise(cand[:, 0], cand[:, 1])
-    C = np.column_stack([cu, cv])
+    C = np.column_stack(chart.normalise(cand[:, 0], cand[:, 1]))
+    where = np.ones(len(C), bool) if design is None else neighbourhood(chart, design,
+                                                                       cand[:, 0], cand[:, 1])
+    free = where.copy()
+    if max_p_max_over_g is not None:
+        free &= np.asarray(chart.value("p_max", cand[:, 0], cand[:, 1])) <= max_p_max_over_g
+    if max_dv_over_ro3 is not None:
+        free &= np.asarray(chart.base.value("dv", cand[:, 0], cand[:, 1])) <= max_dv_over_ro3
     measured = np.array([chart.normalise(m.theta_deg, m.ts_over_ro) for m in chart.measured],
                         float).reshape(-1, 2)
-    free = np.ones(len(C), bool)
     if measured.size:
         d = np.hypot(*(C[:, None, :] - measured[None, :, :]).transpose(2, 0, 1))
         free &= d.min(axis=1) >= MIN_SEPARATION
@@ -563,71 +591,58 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
     g_rel = float(np.median([m.g_rel_sd for m in meas])) if meas else 0.05
     g_med = float(np.median([m.g_kpa for m in meas])) if meas else 701.0
     tol = (design or {}).get("tol") or Tolerances()
-    from dataclasses import replace as _replace
-
-    noise = {}
+    noise = {}  # a new measurement's own variance, as :func:`measurements` would give it
     for q in THRESHOLDS:
         v = np.nan_to_num(chart.value(q, cand[:, 0], cand[:, 1]))
         geo = spread(chart.base, cand[:, 0], cand[:, 1], 1.0, ro_mm,
                      _replace(tol, g_sigma=0.0), q)
         noise[q] = (MEAS_FLOOR_KPA / g_med) ** 2 + (g_rel * v) ** 2 + geo ** 2
-    if design is None:
-        targets = C
-    else:
+    # targets: the weighed raster points, then (with a design) its actuators
+    targets = C[where]
+    est = None
+    if design is not None:
         by = {a.name: a for a in design["acts"]}
         tg = np.array([[by[x].theta_deg, by[x].ts_over_ro] for x in design["s_max"]])
-        targets = np.column_stack(chart.normalise(tg[:, 0], tg[:, 1]))
-    # posterior covariances: targets x candidates, and among candidates
+        targets = np.vstack([targets, np.column_stack(chart.normalise(tg[:, 0], tg[:, 1]))])
+        est = YieldEstimate(chart, design["acts"], design["s_max"], design["s_min"],
+                            design["g_kpa"], ro_mm, tol, gap_kpa=design["gap_kpa"],
+                            supply_kpa=design["supply_kpa"])
+    nw = int(where.sum())
     cov_tc, cov_cc, var_t = {}, {}, {}
     for q in THRESHOLDS:
         gp = chart.discrepancy.gp(q)
         cov_tc[q] = _posterior_cov(gp, targets, C)
         cov_cc[q] = _posterior_cov(gp, C, C)
         var_t[q] = np.maximum(np.diag(_posterior_cov(gp, targets, targets)), 0.0)
-    prior = {q: max(chart.fields[q].amplitude ** 2, 1e-30) for q in THRESHOLDS}
 
-    est = None if design is None else YieldEstimate(
-        chart, design["acts"], design["s_max"], design["s_min"], design["g_kpa"], ro_mm, tol,
-        gap_kpa=design["gap_kpa"], supply_kpa=design["supply_kpa"])
+    def mean_sd(var):
+        return float(np.mean([np.sqrt(var[q][:nw]).mean() for q in THRESHOLDS]))
 
-    def objective(var, log=False):
+    def yield_now(var):
         if est is None:
-            return float(np.mean([np.sqrt(var[q]).mean() for q in THRESHOLDS]))
-        lg = est({q: np.sqrt(var[q]) for q in THRESHOLDS})
-        return lg if log else math.exp(lg)
+            return None
+        return math.exp(est({q: np.sqrt(var[q][nw:]) for q in THRESHOLDS}))
 
     out = []
     for _ in range(k):
         if not free.any():
             break
-        # each candidate's variance reduction at every target: cov^2 / (var + noise)
-        red = {q: cov_tc[q] ** 2 / (np.maximum(np.diag(cov_cc[q]), 0.0) + noise[q])[None, :]
-               for q in THRESHOLDS}
-        now = objective(var_t)
-        # the variance removed at the targets, each threshold in units of its prior variance
-        score = sum(red[q].mean(axis=0) / prior[q] for q in THRESHOLDS)
-        if design is None:  # the objective itself: the mean sd each candidate would leave
-            score = -np.mean([np.sqrt(np.maximum(var_t[q][:, None] - red[q], 0.0)).mean(0)
-                              for q in THRESHOLDS], axis=0) + 1e-12 * score
-        else:
-            # the yield's log-estimate, which still tells 99.9 % from 99.99 % where the share
-            # does not; where no candidate changes it (a design already sure to play) the
-            # variance removed at the design's actuators decides
-            lg = np.full(len(C), -np.inf)
-            for j in np.flatnonzero(free):  # cheap for one placement: every candidate is tried
-                lg[j] = objective({q: np.maximum(var_t[q] - red[q][:, j], 0.0)
-                                   for q in THRESHOLDS}, log=True)
-            score = lg + 1e-9 * score
-        score = np.where(free, score, -np.inf)
+        # the mean sd each candidate would leave: its variance reduction at every target is
+        # cov^2 / (var + noise)
+        left = []
+        for q in THRESHOLDS:
+            red = cov_tc[q][:nw] ** 2 / (np.maximum(np.diag(cov_cc[q]), 0.0) + noise[q])
+            left.append(np.sqrt(np.maximum(var_t[q][:nw, None] - red, 0.0)).mean(axis=0))
+        score = np.where(free, -np.mean(left, axis=0), -np.inf)
         j = int(np.argmax(score))
+        before, y0 = mean_sd(var_t), yield_now(var_t)
         for q in THRESHOLDS:
             s = max(float(cov_cc[q][j, j]), 0.0) + float(noise[q][j])
             var_t[q] = np.maximum(var_t[q] - cov_tc[q][:, j] ** 2 / s, 0.0)
             cov_tc[q] = cov_tc[q] - np.outer(cov_tc[q][:, j], cov_cc[q][j]) / s
             cov_cc[q] = cov_cc[q] - np.outer(cov_cc[q][:, j], cov_cc[q][j]) / s
-        after = objective(var_t)
-        d = np.hypot(*(C - C[j]).T)
-        free &= d >= MIN_SEPARATION
-        gain = (after - now) if design is not None else (now - after)
-        out.append(Suggestion(float(cand[j, 0]), float(cand[j, 1]), float(gain), now, after))
+        after = mean_sd(var_t)
+        free &= np.hypot(*(C - C[j]).T) >= MIN_SEPARATION
+        out.append(Suggestion(float(cand[j, 0]), float(cand[j, 1]), before - after, before,
+                              after, y0, yield_now(var_t)))
     return out

@@ -328,30 +328,53 @@ def placed(chart):
     return rows
 
 
-def test_suggestions_are_never_a_measured_geometry(chart, placed):
-    """With the melody, the best measurement but one would repeat a measured actuator (as
-    the test was seen to fail with the exclusion taken out: a suggestion at distance 0):
-    every suggestion keeps its distance from the measured geometries and from the others."""
+def test_suggestions_are_never_a_measured_geometry(chart):
+    """A design whose actuators all sit at (35 deg, 0.12), and every point of the suggestions'
+    raster around them measured but three: the suggestions are those three, never a measured
+    geometry (with the exclusion taken out the test was seen to fail: measured points come
+    back), and none closer than MIN_SEPARATION to another."""
+    from snapbench.design.calibration import SUGGEST_RASTER, neighbourhood
+    from snapbench.design.demonstrator import Actuator
+
+    acts = [Actuator(n, 0.0, 0.0, 35.0 + 0.01 * i, 0.12) for i, n in enumerate(ODE_SMAX)]
+    dsg = {"acts": acts, "s_max": ODE_SMAX, "s_min": ODE_SMIN, "g_kpa": 701.0,
+           "tol": cl.Tolerances(), "gap_kpa": cl.PLAY_GAP_KPA, "supply_kpa": 60.0}
+    T, S, Z = chart.field("p_min", SUGGEST_RASTER)
+    box = neighbourhood(chart, dsg, T, S) & np.isfinite(Z)
+    pts = np.column_stack([T[box], S[box]])
+    keep = [len(pts) // 5, len(pts) // 2, 4 * len(pts) // 5]
+    rows = [row(chart, float(t), float(v), id=f"m{i}", sd=0.3)
+            for i, (t, v) in enumerate(pts) if i not in keep]
+    cc = calibrate(rows, chart).chart(chart)
+    got = suggest(cc, 6, design=dsg)
+    assert sorted((round(x.theta_deg, 6), round(x.ts_over_ro, 6)) for x in got) == sorted(
+        (round(float(pts[i, 0]), 6), round(float(pts[i, 1]), 6)) for i in keep)
+    assert all(x.gain > 0 for x in got)
+
+
+def test_suggestions_with_a_melody_lie_where_its_redesign_will(chart, placed):
+    """Measured in the paper world where the chart put Ode to Joy's design: the suggestions
+    keep away from the measured geometries and from one another, lie within the
+    neighbourhood of the redesign on the calibrated chart, and each raises its expected
+    yield."""
+    from snapbench.design.calibration import neighbourhood
+
     cc = calibrate(placed, chart).chart(chart)
     dsg = {"acts": cl.robust_placement(cc, ODE_SMAX, ODE_SMIN, 701.0, 10.0, cl.Tolerances()),
            "s_max": ODE_SMAX, "s_min": ODE_SMIN, "g_kpa": 701.0, "tol": cl.Tolerances(),
            "gap_kpa": cl.PLAY_GAP_KPA, "supply_kpa": 60.0}
     measured = np.column_stack(chart.normalise([m.theta_deg for m in cc.measured],
                                                [m.ts_over_ro for m in cc.measured]))
-    for design in (dsg, None):
-        s = suggest(cc, 6, design=design)
-        assert len(s) == 6
-        got = np.column_stack(chart.normalise([x.theta_deg for x in s],
-                                              [x.ts_over_ro for x in s]))
-        d = np.hypot(*(got[:, None, :] - measured[None, :, :]).transpose(2, 0, 1))
-        assert d.min() >= MIN_SEPARATION
-        dd = np.hypot(*(got[:, None, :] - got[None, :, :]).transpose(2, 0, 1))
-        assert dd[~np.eye(6, dtype=bool)].min() >= MIN_SEPARATION
-        assert all(x.gain > 0 for x in s)
-    # each raises the design's expected yield, the first the most
-    s = suggest(cc, 3, design=dsg)
-    assert s[0].gain >= s[1].gain >= s[2].gain
-    assert s[0].before < s[-1].after <= 1
+    s = suggest(cc, 6, design=dsg)
+    assert len(s) == 6
+    got = np.column_stack(chart.normalise([x.theta_deg for x in s], [x.ts_over_ro for x in s]))
+    d = np.hypot(*(got[:, None, :] - measured[None, :, :]).transpose(2, 0, 1))
+    assert d.min() >= MIN_SEPARATION
+    dd = np.hypot(*(got[:, None, :] - got[None, :, :]).transpose(2, 0, 1))
+    assert dd[~np.eye(6, dtype=bool)].min() >= MIN_SEPARATION
+    assert all(x.gain > 0 for x in s)
+    assert all(neighbourhood(chart, dsg, x.theta_deg, x.ts_over_ro) for x in s)
+    assert s[0].yield_before <= s[0].yield_after <= s[-1].yield_after <= 1
 
 
 def test_suggestions_without_a_melody_reduce_the_largest_uncertainty_first(chart, placed):
@@ -445,7 +468,7 @@ def test_the_design_tools_take_the_calibration(bench, tmp_path):
             3, "--melody", "ode-to-joy", "--json")
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)["suggest"]
-    assert s["objective"] == "yield" and len(s["suggestions"]) == 3
+    assert s["objective"] == "design" and len(s["suggestions"]) == 3
     assert len(s["design"]) == 6
 
 

@@ -46,7 +46,8 @@ def _melody_design(cal_chart, notes, material, ro, supply, play_gap):
               help="One discrepancy field of all materials (default: one per material).")
 @click.option("--suggest", "k", default=0, show_default=True, type=click.IntRange(0, 50),
               help="Also propose K geometries to mould and measure next.")
-@click.option("--melody", default=None, help="With --suggest: raise this melody's yield.")
+@click.option("--melody", default=None,
+              help="With --suggest: make the chart sure where this melody's design lies.")
 @click.option("--notes", "notes_text", default=None, help='With --suggest: the melody as notes.')
 @click.option("--midi", default=None, type=click.Path(dir_okay=False),
               help="With --suggest: the melody from a monophonic MIDI file.")
@@ -58,10 +59,13 @@ def _melody_design(cal_chart, notes, material, ro, supply, play_gap):
               help="With a melody: the supply's highest pressure.")
 @click.option("--play-gap", "play_text", default="0.5kPa", show_default=True,
               help="With a melody: the least separation the valve plays between.")
+@click.option("--ceiling", "ceiling_text", default="60kPa", show_default=True,
+              help="With --suggest: the rig's pressure ceiling (valve.max_kpa); a suggestion's "
+                   "p_max stays below 85 % of it, so that its PV run can snap it.")
 @JSON
 @STUDY
 def design_calibrate(catalog, where, out, pool, k, melody, notes_text, midi, track, channel,
-                     material, ro_text, supply_text, play_text, as_json, study):
+                     material, ro_text, supply_text, play_text, ceiling_text, as_json, study):
     """Fit the chart's discrepancy (measured - model) for p_max/G and p_min/G to the
     catalog's characterised actuators: a Gaussian process over (theta_s, t_s/r_o) with the
     chart as its prior mean, a Matérn kernel and each measurement's own variance (its cycles'
@@ -75,9 +79,13 @@ def design_calibrate(catalog, where, out, pool, k, melody, notes_text, midi, tra
     not finished are skipped and counted. The simulated rig's truth (a run file's
     `simulated` attribute) is never read: the catalog does not hold it.
 
-    With --suggest K: K geometries whose measurement would most raise the melody's expected
-    yield (with --melody/--notes/--midi), or most reduce the chart's uncertainty where it is
-    largest, each with its expected gain; none is a geometry already measured.
+    With --suggest K: K geometries whose measurement would most reduce the chart's
+    uncertainty (its mean standard deviation) where the melody's design lies (with
+    --melody/--notes/--midi: within 5 deg and 0.02 of its actuators on the calibrated chart,
+    where its redesign will put them; each with the design's expected yield after it), or
+    over the whole chart; each with its expected gain. None is a geometry already measured,
+    and each is one the rig can characterise (p_max below 85 % of --ceiling for --material's
+    G, its snap within the syringe's stroke).
 
     CAL.json is read by `design query|chart|invert|actuators` and `demo` (--calibration),
     and only with the study it was fitted on.
@@ -95,6 +103,7 @@ def design_calibrate(catalog, where, out, pool, k, melody, notes_text, midi, tra
     ro = length_mm(ro_text, "--ro")
     supply = pressure_kpa(supply_text, "--supply", positive=True)
     play_gap = pressure_kpa(play_text, "--play-gap", positive=True)
+    ceiling = pressure_kpa(ceiling_text, "--ceiling", positive=True)
     chart = load_chart(study)
     try:
         con = connect(catalog)
@@ -131,8 +140,15 @@ def design_calibrate(catalog, where, out, pool, k, melody, notes_text, midi, tra
         dsg = None
         if notes is not None:
             dsg = _melody_design(cc, notes, material, ro, supply, play_gap)
-        sugg = suggest(cc, k, design=dsg, ro_mm=ro)
-        doc["suggest"] = {"objective": "yield" if dsg else "sd", "material": fname,
+        from ..design.demonstrator import MATERIALS
+        from ..protocols.pv import PVParams
+
+        pv = PVParams()
+        g = (dsg or {}).get("g_kpa") or MATERIALS[material]
+        sugg = suggest(cc, k, design=dsg, ro_mm=ro, max_p_max_over_g=0.85 * ceiling / g,
+                       # the stroke 5 % past the snap, preconditioned 1.5x, within the draw
+                       max_dv_over_ro3=pv.draw_ul / pv.precondition_factor / 1.05 / ro ** 3)
+        doc["suggest"] = {"objective": "design" if dsg else "chart", "material": fname,
                           "suggestions": [dict(vars(s), ts_mm=s.ts_over_ro * ro)
                                           for s in sugg]}
         if dsg:
@@ -179,16 +195,17 @@ def _show(doc: dict, ro: float) -> None:
                        "(a casting or geometry unlike its batch)")
     s = doc.get("suggest")
     if s:
-        what = ("expected yield" if s["objective"] == "yield" else
-                "mean sd of p/G over the chart")
-        click.echo(f"mould next ({s['material']}; gain in the {what}):")
+        where = ("within 5 deg and 0.02 of the melody's design" if s["objective"] == "design"
+                 else "over the chart")
+        click.echo(f"mould next ({s['material']}; each lowers the mean sd of p/G {where}"
+                   + ("; the design's expected yield after it" if s["objective"] == "design"
+                      else "") + "):")
         for i, x in enumerate(s["suggestions"], 1):
-            gain = (f"{100 * x['gain']:+.1f} % ({100 * x['before']:.1f} -> "
-                    f"{100 * x['after']:.1f} %)" if s["objective"] == "yield" else
-                    f"-{x['gain']:.2g} ({x['before']:.2g} -> {x['after']:.2g})")
             click.echo(f"  {i}. theta_s {x['theta_deg']:.2f} deg, t_s/r_o "
                        f"{x['ts_over_ro']:.4f} (t_s {x['ts_mm']:.3f} mm at r_o {ro:g} mm): "
-                       + gain)
+                       f"sd {x['before']:.2g} -> {x['after']:.2g}"
+                       + (f"; yield {100 * x['yield_after']:.1f} %"
+                          if x.get("yield_after") is not None else ""))
 
 
 @design.command("query", short_help="The chart's thresholds at one geometry.")

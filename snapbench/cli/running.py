@@ -79,19 +79,24 @@ def world_actuator(world: str, actuator, ceiling_kpa: float) -> tuple[dict, dict
 def pv_volume(keys: dict, ceiling_kpa: float) -> float:
     """A PV run's stroke for a simulated curve (µL): 30 % past the inflation snap, less where
     the preconditioning (50 % beyond the range) would take the everted shell near the rig's
-    ceiling. BadInput where even 5 % past the snap would."""
+    ceiling or past the syringe's draw. BadInput where even 5 % past the snap would."""
     import numpy as np
 
     from ..mocks.physics import synthetic_curve
+    from ..protocols.pv import PVParams
 
     curve = synthetic_curve(**keys)
     up = keys["v_up"]
     v, p, _ = curve.branch_arrays(curve.n_branches - 1)
     over = v[(v > up) & (p > 0.85 * ceiling_kpa)]
-    volume = min(1.3 * up, (over[0] if over.size else np.inf) / 1.5)
+    d = PVParams()
+    volume = min(1.3 * up, (over[0] if over.size else np.inf) / d.precondition_factor,
+                 d.draw_ul / d.precondition_factor)
     if volume < 1.05 * up:
+        why = (f"the rig's {ceiling_kpa:g} kPa ceiling" if over.size and over[0] / 1.5 < 1.05 * up
+               else f"the {d.draw_ul:g} µL the syringe draws (its snap takes {up:.0f} µL)")
         raise BadInput(f"an actuator with p_max {keys['p_max']:.1f} kPa cannot be "
-                       f"characterised past its snap below the rig's {ceiling_kpa:g} kPa ceiling")
+                       f"characterised past its snap within {why}")
     return float(np.floor(volume))
 
 
