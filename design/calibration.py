@@ -8,7 +8,8 @@ and each measurement's own variance on the diagonal. The hyperparameters (amplit
 length scale per axis) maximise the marginal likelihood within :data:`LENGTH_BOUNDS` and
 :data:`AMPLITUDE_BOUNDS`: the shortest length scale, a tenth of the domain, bounds how
 narrow a feature one measurement can carve (an outlier bends the chart around itself, not
-across it), the longest lets a few measurements shift the whole chart.
+across it), the longest lets a few measurements shift the whole chart; the amplitude runs
+from 0.001 G (the model is never taken as exact away from its measurements) to 0.1 G.
 
 A measurement (:func:`measurements`) is what a real bench has, read from the run catalog:
 the designed geometry and the metadata of a finished PV run, and the thresholds and initial
@@ -144,7 +145,7 @@ def measurements(rows: list[dict], chart: Chart, tol=None) -> tuple[list[Measure
 
     # the batch's G: its actuators' slope estimates (a batch-less actuator is its own batch)
     groups: dict = {}
-    for k, (r, act, material, _, _, own) in enumerate(usable):
+    for r, act, material, _, _, own in usable:
         key = (material, act.batch or f"\0{r['path']}")
         groups.setdefault(key, []).append(own)
     batch_g = {}
@@ -168,8 +169,7 @@ def measurements(rows: list[dict], chart: Chart, tol=None) -> tuple[list[Measure
         elif act.material in MATERIALS:
             g, src, g_rel = MATERIALS[act.material], "nominal", scatter
         else:
-            skipped["no G (no stated G, slope or known material)"] = skipped.get(
-                "no G (no stated G, slope or known material)", 0) + 1
+            skip("no G (no stated G, slope or known material)")
             continue
         cycles = int(r.get("cycles") or 1)
         geo = {q: float(spread(chart, np.array([th]), np.array([ts]), 1.0, act.r_o_mm,
@@ -534,12 +534,14 @@ class Suggestion:
     yield_after: float | None = None
 
 
-def neighbourhood(chart: Chart, design, theta_deg, ts_over_ro) -> np.ndarray:
-    """Where a redesign may move the design's actuators: within :data:`NEIGHBOURHOOD` of any
-    of them (boolean, per geometry)."""
-    th = np.array([a.theta_deg for a in design["acts"]])
-    ts = np.array([a.ts_over_ro for a in design["acts"]])
+def neighbourhood(acts, theta_deg, ts_over_ro) -> np.ndarray:
+    """Within :data:`NEIGHBOURHOOD` of any of the actuators ``acts`` (each with ``theta_deg``
+    and ``ts_over_ro``): where a design of them may move. Boolean, per geometry."""
+    th = np.array([a.theta_deg for a in acts])
+    ts = np.array([a.ts_over_ro for a in acts])
     x, y = np.asarray(theta_deg, float), np.asarray(ts_over_ro, float)
+    if th.size == 0:
+        return np.zeros(np.broadcast(x, y).shape, bool)
     return np.any((np.abs(x[..., None] - th) <= NEIGHBOURHOOD[0])
                   & (np.abs(y[..., None] - ts) <= NEIGHBOURHOOD[1]), axis=-1)
 
@@ -553,12 +555,14 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
     moulded).
 
     Where it matters: without ``design``, the whole region; with one (a dict ``{"acts",
-    "s_max", "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}``, a placement on this chart),
-    the :func:`neighbourhood` of its actuators, where its redesign on the new calibration will
-    lie: making the chart sure there is what makes the redesign play (the design's own
-    geometries alone would leave the chart unsure where the redesign moves them). The
+    "s_max", "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}``, a placement on this chart,
+    and optionally ``"near"``, the same melody's placement on the model's chart), the
+    :func:`neighbourhood` of both: the truth lies between the model and the calibration,
+    and the redesign on the new calibration moves between them, so making the chart sure
+    there is what makes it play (the design's own geometries alone would leave the chart
+    unsure where the redesign moves them). The
     objective is the mean posterior standard deviation of p_max/G and p_min/G over that part
-    of the raster; with a design each suggestion also carries the design's expected yield
+    of the raster (with a design, each of the two neighbourhoods weighing half); with a design each suggestion also carries the design's expected yield
     before and after (:class:`.closedloop.YieldEstimate`, whose scatter includes the chart's).
 
     No suggestion lies within :data:`MIN_SEPARATION` of a measured geometry or of another
@@ -575,8 +579,16 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
     inside = np.isfinite(P) & np.isfinite(chart.base.field("p_min", n)[2])
     cand = np.column_stack([T[inside], S[inside]])
     C = np.column_stack(chart.normalise(cand[:, 0], cand[:, 1]))
-    where = np.ones(len(C), bool) if design is None else neighbourhood(chart, design,
-                                                                       cand[:, 0], cand[:, 1])
+    if design is None:
+        where = np.ones(len(C), bool)
+        weight = np.full(len(C), 1.0 / len(C))
+    else:
+        # each neighbourhood weighs the same, whatever its size: the calibrated placement's
+        # (where the redesign goes first) and the model's (where it may go back to)
+        parts = [neighbourhood(a, cand[:, 0], cand[:, 1])
+                 for a in (design["acts"], design.get("near", ())) if len(a)]
+        where = np.any(parts, axis=0)
+        weight = sum(p / p.sum() for p in parts if p.any())[where] / len(parts)
     free = where.copy()
     if max_p_max_over_g is not None:
         free &= np.asarray(chart.value("p_max", cand[:, 0], cand[:, 1])) <= max_p_max_over_g
@@ -616,7 +628,7 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
         var_t[q] = np.maximum(np.diag(_posterior_cov(gp, targets, targets)), 0.0)
 
     def mean_sd(var):
-        return float(np.mean([np.sqrt(var[q][:nw]).mean() for q in THRESHOLDS]))
+        return float(np.mean([weight @ np.sqrt(var[q][:nw]) for q in THRESHOLDS]))
 
     def yield_now(var):
         if est is None:
@@ -632,7 +644,7 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
         left = []
         for q in THRESHOLDS:
             red = cov_tc[q][:nw] ** 2 / (np.maximum(np.diag(cov_cc[q]), 0.0) + noise[q])
-            left.append(np.sqrt(np.maximum(var_t[q][:nw, None] - red, 0.0)).mean(axis=0))
+            left.append(weight @ np.sqrt(np.maximum(var_t[q][:nw, None] - red, 0.0)))
         score = np.where(free, -np.mean(left, axis=0), -np.inf)
         j = int(np.argmax(score))
         before, y0 = mean_sd(var_t), yield_now(var_t)

@@ -340,7 +340,7 @@ def test_suggestions_are_never_a_measured_geometry(chart):
     dsg = {"acts": acts, "s_max": ODE_SMAX, "s_min": ODE_SMIN, "g_kpa": 701.0,
            "tol": cl.Tolerances(), "gap_kpa": cl.PLAY_GAP_KPA, "supply_kpa": 60.0}
     T, S, Z = chart.field("p_min", SUGGEST_RASTER)
-    box = neighbourhood(chart, dsg, T, S) & np.isfinite(Z)
+    box = neighbourhood(acts, T, S) & np.isfinite(Z)
     pts = np.column_stack([T[box], S[box]])
     keep = [len(pts) // 5, len(pts) // 2, 4 * len(pts) // 5]
     rows = [row(chart, float(t), float(v), id=f"m{i}", sd=0.3)
@@ -373,7 +373,7 @@ def test_suggestions_with_a_melody_lie_where_its_redesign_will(chart, placed):
     dd = np.hypot(*(got[:, None, :] - got[None, :, :]).transpose(2, 0, 1))
     assert dd[~np.eye(6, dtype=bool)].min() >= MIN_SEPARATION
     assert all(x.gain > 0 for x in s)
-    assert all(neighbourhood(chart, dsg, x.theta_deg, x.ts_over_ro) for x in s)
+    assert all(neighbourhood(dsg["acts"], x.theta_deg, x.ts_over_ro) for x in s)
     assert s[0].yield_before <= s[0].yield_after <= s[-1].yield_after <= 1
 
 
@@ -488,3 +488,10 @@ def test_demo_in_the_paper_world_calibrates_and_plays_in_its_second_round(tmp_pa
     assert "Rounds: design, build, measure, calibrate" in page and "round-1/report.html" in page
     # the second round's castings are measured by the bench's metadata, a batch of their own
     assert {a["record"]["batch"] for a in doc["actuators"]} == {"demo-0-r2"}
+    # that calibration given to a one-round demo: designed on it from the start, it plays
+    p = run("demo", "--world", "paper", "--rounds", 1, "--calibration",
+            tmp_path / "D" / "calibration-1.json", "--yield", 0, "--out", tmp_path / "E",
+            "--json", timeout=900)
+    one = json.loads(p.stdout)
+    assert p.returncode == 0 and one["correct"] and one["rounds"][0]["calibrated"]
+    assert one["designs"]["robust"] == doc["designs"]["robust"]

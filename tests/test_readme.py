@@ -26,6 +26,7 @@ SMALL = {
     "run piano": ["--pv-cycles", "1"],
     "demo --nominal": ["--pv-cycles", "1"],
     "demo --notes": ["--pv-cycles", "1"],
+    "demo --world": ["--pv-cycles", "2"],
     "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
                           "--pv-cycles", "1", "--volume", "600"],
 }

@@ -26,13 +26,18 @@ def _melody_design(cal_chart, notes, material, ro, supply, play_gap):
     sol = res.solutions[0]
     g_kpa = MATERIALS[material]
     tol = cl.Tolerances()
-    try:
-        acts = cl.robust_placement(cal_chart, sol.s_max, sol.s_min, g_kpa, ro, tol,
-                                   gap_kpa=play_gap, supply_kpa=supply)
-    except DemonstratorError as e:
-        raise BadInput(f"the melody's thresholds cannot be placed on the calibrated chart: {e}")
-    return {"acts": acts, "s_max": list(sol.s_max), "s_min": list(sol.s_min), "g_kpa": g_kpa,
-            "tol": tol, "gap_kpa": play_gap, "supply_kpa": supply}
+    placed = {}
+    for name, chart in (("calibrated", cal_chart), ("model", cal_chart.base)):
+        try:
+            placed[name] = cl.robust_placement(chart, sol.s_max, sol.s_min, g_kpa, ro, tol,
+                                               gap_kpa=play_gap, supply_kpa=supply)
+        except DemonstratorError as e:
+            if name == "calibrated":
+                raise BadInput("the melody's thresholds cannot be placed on the calibrated "
+                               f"chart: {e}") from None
+    return {"acts": placed["calibrated"], "near": placed.get("model", []),
+            "s_max": list(sol.s_max), "s_min": list(sol.s_min), "g_kpa": g_kpa, "tol": tol,
+            "gap_kpa": play_gap, "supply_kpa": supply}
 
 
 @design.command("calibrate", short_help="Correct the chart by the catalog's measured actuators.")
@@ -81,9 +86,10 @@ def design_calibrate(catalog, where, out, pool, k, melody, notes_text, midi, tra
 
     With --suggest K: K geometries whose measurement would most reduce the chart's
     uncertainty (its mean standard deviation) where the melody's design lies (with
-    --melody/--notes/--midi: within 5 deg and 0.02 of its actuators on the calibrated chart,
-    where its redesign will put them; each with the design's expected yield after it), or
-    over the whole chart; each with its expected gain. None is a geometry already measured,
+    --melody/--notes/--midi: within 5 deg and 0.02 of its actuators as placed on the
+    calibrated chart and on the model's, between which its redesign moves; each with the
+    design's expected yield after it), or over the whole chart; each with its expected
+    gain. None is a geometry already measured,
     and each is one the rig can characterise (p_max below 85 % of --ceiling for --material's
     G, its snap within the syringe's stroke).
 
@@ -195,7 +201,7 @@ def _show(doc: dict, ro: float) -> None:
                        "(a casting or geometry unlike its batch)")
     s = doc.get("suggest")
     if s:
-        where = ("within 5 deg and 0.02 of the melody's design" if s["objective"] == "design"
+        where = ("within 5 deg and 0.02 of the melody's designs" if s["objective"] == "design"
                  else "over the chart")
         click.echo(f"mould next ({s['material']}; each lowers the mean sd of p/G {where}"
                    + ("; the design's expected yield after it" if s["objective"] == "design"
