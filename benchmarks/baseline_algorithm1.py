@@ -1,18 +1,21 @@
 """Baseline: a plain transcription of the paper's Algorithm 1 (S7.3), kept for benchmarks.
 
-It follows the pseudocode line by line: a lookup table of sets built by scanning the subwords
-w_A^B, the sets S_A copied at every recursion, and s_min enumerated at every leaf. The only
+It follows the pseudocode line by line, with what S7.3 itself prescribes: the binary lookup
+table ("for any three actuators A, B and C ... whether w_A^B contains C"), built once per
+sequence by scanning the subwords w_A^B, so that each test of lines 14, 17 and 22 is one
+lookup; the sets S_A copied (shallowly: line 10's S^{i+1} <- S^i, each S_A replaced, never
+changed in place) at every recursion; and s_min enumerated at every leaf. The only other
 fixes are those the pseudocode needs to be runnable (0-based loops, the leaf enumeration).
-Do not optimise this file: it is the yardstick the fast solver is measured against.
+Do not optimise this file further: it is the yardstick the fast solver is measured against.
 """
 
 from __future__ import annotations
 
-import copy
-
 
 def lookup_table(w):
-    """table[(A, B)] = list of the symbol sets inside each w_A^B."""
+    """The binary lookup table: ``table[(A, B)] = (exists, in_one, in_all)``: whether any
+    subword w_A^B exists, the actuators C inside at least one of them, and those inside all
+    of them."""
     symbols = sorted(set(w), key=w.index)
     table = {}
     for a in symbols:
@@ -27,7 +30,8 @@ def lookup_table(w):
                         break
                     if w[j] == a:
                         break
-            table[(a, b)] = subs
+            table[(a, b)] = (bool(subs), set().union(*subs),
+                             set.intersection(*subs) if subs else set())
     return table
 
 
@@ -69,21 +73,21 @@ def get_ordering(w, table, symbols, s_max=None, S=None, counter=None):
         if B in s_max:
             continue
         can_be_next = True
-        S_next = copy.deepcopy(S)
+        S_next = dict(S)
         for A in s_max:
             for C in symbols:
                 if C in s_max:
                     continue
                 # Rule 7
-                if C != B and any(C in sub for sub in table[(A, B)]):
+                if C != B and C in table[(A, B)][1]:
                     can_be_next = False
                 # Rule 8 (I)
-                if C != B and table[(A, C)] and not all(B in sub for sub in table[(A, C)]):
+                if C != B and table[(A, C)][0] and B not in table[(A, C)][2]:
                     S_next[B] = S_next[B] | {A} | S_next[A]
                     if B in S_next[B]:
                         can_be_next = False
                 # Rule 8 (II)
-                if table[(C, B)] and not all(A in sub for sub in table[(C, B)]):
+                if table[(C, B)][0] and A not in table[(C, B)][2]:
                     S_next[A] = S_next[A] | {B} | S_next[B]
                     if A in S_next[A]:
                         can_be_next = False
