@@ -1,10 +1,14 @@
 """The paper's figures of each kind of run, drawn from a run's record and its analysis.
 
-Each function takes arrays and the analysis dict (no file access besides the figure it
-writes) and saves a PNG or SVG; matplotlib runs headless (Agg).
+Each function takes arrays, the analysis dict and a target: a file path (a PNG or SVG is
+written, matplotlib headless, Agg) or the caller's matplotlib axes to draw into (one
+``Axes``, or a sequence of as many as the figure has panels; nothing is saved and the
+backend is left alone: a notebook's stays inline). No other file access.
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -18,10 +22,30 @@ def _plt():
     return plt
 
 
-def _save(fig, path: str):
-    """Save and close ``fig``; returns it (its layout can still be asked for, as the tests do)."""
-    fig.savefig(path, dpi=150)
-    _plt().close(fig)
+def _is_path(target) -> bool:
+    return isinstance(target, (str, os.PathLike))
+
+
+def _canvas(target, panels: int, figsize: tuple):
+    """(figure, list of ``panels`` axes) to draw on: a new figure of one row for a file path,
+    else the caller's axes (ValueError unless there are exactly ``panels`` of them)."""
+    if _is_path(target):
+        fig, axes = _plt().subplots(1, panels, figsize=figsize, constrained_layout=True,
+                                    squeeze=False)
+        return fig, list(axes[0])
+    axes = [target] if hasattr(target, "plot") else list(target)
+    if len(axes) != panels or not all(hasattr(a, "plot") for a in axes):
+        raise ValueError(f"this figure draws {panels} panel(s): give a file path, "
+                         + ("one matplotlib Axes" if panels == 1 else f"{panels} Axes"))
+    return axes[0].figure, axes
+
+
+def _save(fig, target):
+    """Save and close ``fig`` where ``target`` is a path; returns it (its layout can still
+    be asked for, as the tests do)."""
+    if _is_path(target):
+        fig.savefig(target, dpi=150)
+        _plt().close(fig)
     return fig
 
 
@@ -67,8 +91,7 @@ def threshold_points(analysis: dict) -> list[tuple[str, float, float]]:
 
 def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str = ""):
     """PV curve (Fig. 2A style): every step, the cycle average, the thresholds marked."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    fig, (ax,) = _canvas(path, 1, (6.4, 4.4))
     v, p, d = (np.asarray(a) for a in (volume_ul, p_kpa, direction))
     ax.plot(v[d > 0], p[d > 0], ".", ms=1.5, color="tab:blue", alpha=0.35, label="inflation")
     ax.plot(v[d < 0], p[d < 0], ".", ms=1.5, color="tab:orange", alpha=0.35, label="deflation")
@@ -90,9 +113,10 @@ def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     """Fig. S6: A the PV curves at each flow rate (duration in the legend); B the isobaric
     and isochoric thresholds against rate with their spread, inflation on the left axis and
     deflation on the right, the noise level as a band, and the fitted slopes."""
-    plt = _plt()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
-    cmap = plt.get_cmap("viridis")
+    from matplotlib import colormaps
+
+    fig, (a, b) = _canvas(path, 2, (12, 4.6))
+    cmap = colormaps["viridis"]
     rows = analysis["flows"]
 
     def label(k, seg):
@@ -141,9 +165,10 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     """Fig. S7: A the PV curves under each load; B p_max and p_min against F_y, measured
     (markers, spread as bars) and the first-order model of S5.3 from the unloaded curve
     (dashed), with both slopes in the legend."""
-    plt = _plt()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
-    cmap = plt.get_cmap("plasma")
+    from matplotlib import colormaps
+
+    fig, (a, b) = _canvas(path, 2, (12, 4.6))
+    cmap = colormaps["plasma"]
     rows = analysis["loads"]
     _segment_curves(a, m, segments,
                     lambda k, seg: f"{seg['mass_g']:g} g, F_y = {seg['f_y_n']:.2f} N", cmap, 0.85)
@@ -175,12 +200,15 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
 def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str):
     """Fig. 2B: (i) p_max and p_min after N loading cycles, each on its own scale with its
     N = 0 value dashed; (ii) the PV curves of the first and the last characterisation."""
-    plt = _plt()
-    fig = plt.figure(figsize=(11, 4.6), constrained_layout=True)
-    grid = fig.add_gridspec(2, 2)
-    top = fig.add_subplot(grid[0, 0])
-    axes = {"p_max": top, "p_min": fig.add_subplot(grid[1, 0], sharex=top)}
-    a2 = fig.add_subplot(grid[:, 1])
+    if _is_path(path):
+        fig = _plt().figure(figsize=(11, 4.6), constrained_layout=True)
+        grid = fig.add_gridspec(2, 2)
+        top = fig.add_subplot(grid[0, 0])
+        panels = [top, fig.add_subplot(grid[1, 0], sharex=top), fig.add_subplot(grid[:, 1])]
+    else:
+        fig, panels = _canvas(path, 3, ())
+    axes = {"p_max": panels[0], "p_min": panels[1]}
+    a2 = panels[2]
     chars = analysis["characterisations"]
     n = np.array([c["cycle"] for c in chars], float)
     for q, color, mk in (("p_max", "tab:blue", "^"), ("p_min", "tab:orange", "v")):
@@ -242,13 +270,14 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str):
     """Fig. 4F: the supply pressure against time, each actuator's thresholds as lines, every
     snap marked where its key closed (▲) or opened (▽), the notes played above (in as many
     rows as it takes for no two to touch)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(12, 4.8), constrained_layout=True)
+    fig, (ax,) = _canvas(path, 1, (12, 4.8))
     t = np.asarray(t_s, float)
     t0 = t[0] if t.size else 0.0
     ax.plot(t - t0, p_kpa, color="k", lw=0.8, label="supply pressure")
     th = analysis.get("thresholds") or {}
-    cmap = plt.get_cmap("tab10")
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10"]
     names = sorted(th, key=lambda n: th[n]["p_max_kpa"])
     color = {n: cmap(i % 10) for i, n in enumerate(names)}
     for n in names:
@@ -295,8 +324,7 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str):
 def pv_family_figure(curves: list[tuple], path: str, title: str = ""):
     """Fig. 4E: the measured PV curves of several actuators on one axis, each in its colour
     with its thresholds marked. ``curves``: (name, volume_ul, p_kpa, analysis) each."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7.0, 4.6), constrained_layout=True)
+    fig, (ax,) = _canvas(path, 1, (7.0, 4.6))
     for i, (name, v, p, analysis) in enumerate(curves):
         c = f"C{i % 10}"
         ax.plot(np.asarray(v), np.asarray(p), lw=0.6, color=c, alpha=0.8, label=name)

@@ -189,8 +189,21 @@ def measurements(rows: list[dict], chart: Chart, tol=None) -> tuple[list[Measure
 # --- the fit -------------------------------------------------------------------------------
 
 
+def _sklearn():
+    """scikit-learn's GP module (the ``calibration`` extra); InputError naming the extra
+    where it is not installed."""
+    try:
+        import sklearn.gaussian_process as gp
+        import sklearn.gaussian_process.kernels  # noqa: F401
+    except ImportError:
+        raise CalibrationError("the calibrated chart needs scikit-learn: pip install "
+                               "'snapbench[calibration]'") from None
+    return gp
+
+
 def _kernel(amplitude_sq=1e-6, length=(0.3, 0.3), fixed=False):
-    from sklearn.gaussian_process.kernels import ConstantKernel, Matern
+    k = _sklearn().kernels
+    ConstantKernel, Matern = k.ConstantKernel, k.Matern
 
     if fixed:
         return ConstantKernel(amplitude_sq, "fixed") * Matern(list(length), "fixed", nu=NU)
@@ -199,9 +212,7 @@ def _kernel(amplitude_sq=1e-6, length=(0.3, 0.3), fixed=False):
 
 
 def _regressor(X, y, var, kernel, optimise: bool):
-    from sklearn.gaussian_process import GaussianProcessRegressor
-
-    gp = GaussianProcessRegressor(kernel, alpha=np.asarray(var, float), normalize_y=False,
+    gp = _sklearn().GaussianProcessRegressor(kernel, alpha=np.asarray(var, float), normalize_y=False,
                                   optimizer="fmin_l_bfgs_b" if optimise else None,
                                   n_restarts_optimizer=RESTARTS if optimise else 0,
                                   random_state=0)

@@ -480,6 +480,17 @@ class Run:
         m = (self.samples["phase"] == 0) & (self.samples["superseded"] == 0)
         return {k: v[m] for k, v in self.samples.items()}
 
+    def to_dataframe(self, measurement_only: bool = False):
+        """The sample rows as a ``pandas.DataFrame``, a column per field (docs/run-format.md;
+        ``measurement_only``: as :meth:`measurement`). Needs pandas (``pip install
+        snapbench[pandas]``): InputError naming it where it is missing."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise InputError("to_dataframe needs pandas: pip install 'snapbench[pandas]'"
+                             ) from None
+        return pd.DataFrame(self.measurement() if measurement_only else self.samples)
+
 
 def _decode(x) -> str:
     return x.decode() if isinstance(x, bytes) else str(x)

@@ -1,0 +1,109 @@
+"""What a run needs before its rig connects: the simulated rig's actuator and faults (built
+from a world's truth at a geometry, or from thresholds), the run file's actuator record,
+and a PV run's stroke. Shared by `snapbench run` and the library (:mod:`snapbench.api`):
+every check here runs before anything moves, and bad input is one :class:`InputError`."""
+
+from __future__ import annotations
+
+from ..errors import InputError
+
+DEFAULT_VOLUME_UL = 800.0  # a PV run's stroke where nothing says otherwise
+
+
+def sim_setup(cfg, actuator_spec: str | None, fault_specs, *, world: str | None = None,
+              actuator=None) -> tuple[dict | None, dict]:
+    """The simulated rig's actuator and faults (rig config [sim], then the options), checked
+    before anything runs: (sim_options, the run file's ``simulated`` attribute).
+
+    With ``world``, the actuator is built from that world's truth at the geometry ``actuator``
+    (a :class:`..records.actuators.Actuator`) gives, exactly as designed (no manufacturing
+    scatter), with the stated G or the material's nominal one."""
+    from ..mocks.rig import Noise, actuator_from_keys, actuator_from_spec, parse_faults
+
+    if not cfg.simulated:
+        if actuator_spec or fault_specs or world:
+            raise InputError("--sim-actuator, --sim-fault and --world apply to the simulated rig "
+                             "only (--rig sim, or a rig config with arduino.port = \"sim\")")
+        return None, {}
+    faults = [*cfg.sim.faults, *fault_specs]
+    simulated: dict = {"faults": faults}
+    if world is not None:
+        if actuator_spec:
+            raise InputError("give the simulated actuator by --sim-actuator or by --world with "
+                             "--actuator's geometry, not both")
+        keys, simulated["built"] = world_actuator(world, actuator, cfg.valve.max_kpa)
+        simulated["world"] = world
+        sim = actuator_from_keys(keys)
+    else:
+        sim, keys = actuator_from_spec(actuator_spec or cfg.sim.actuator)
+    simulated["curve"] = keys
+    options = {"actuator": sim, "faults": parse_faults(faults),
+               "air_ul": cfg.sim.air_ul, "noise": Noise(seed=cfg.sim.seed)}
+    return options, simulated
+
+
+def world_actuator(world: str, actuator, ceiling_kpa: float) -> tuple[dict, dict]:
+    """(the simulated PV curve's keys, what was built) of ``actuator``'s geometry in
+    ``world``: its true thresholds, and the curve's volumes from the chart. InputError for an
+    actuator without a geometry on the chart or a G."""
+    import numpy as np
+
+    from ..design.chart import Chart
+    from ..mocks.worlds import curve_keys, world as get_world
+
+    if actuator is None or not actuator.on_chart:
+        raise InputError("--world builds the simulated actuator from --actuator's geometry: give "
+                         "theta, ts and ro (and ri only as the chart's 0.2 ro)")
+    g = actuator.nominal_g_kpa()
+    if g is None:
+        raise InputError("--world needs the actuator's shear modulus: --actuator material=pdms "
+                         "(or dragon-skin-30), or the batch's G=...kPa")
+    chart = Chart.load()
+    theta, ts = actuator.theta_s_deg, actuator.ts_over_ro
+    p_max, p_min = (float(x) for x in get_world(world).thresholds(chart, theta, ts))
+    if not (np.isfinite(p_max) and np.isfinite(p_min)):
+        raise InputError(f"--actuator theta={theta:g} ts/ro={ts:.4g}: outside the chart's region "
+                         "(no snapping shell there to simulate)")
+    keys = curve_keys(chart, theta, ts, actuator.r_o_mm, p_max * g, p_min * g, g_kpa=g)
+    volume = pv_volume(keys, ceiling_kpa)
+    built = {"theta_s_deg": theta, "t_s_mm": actuator.t_s_mm, "r_o_mm": actuator.r_o_mm,
+             "G_kpa": g, "pv_volume_ul": volume}
+    return keys, built
+
+
+def pv_volume(keys: dict, ceiling_kpa: float) -> float:
+    """A PV run's stroke for a simulated curve (µL): 30 % past the inflation snap, less where
+    the preconditioning (50 % beyond the range) would take the everted shell near the rig's
+    ceiling or past the syringe's draw. InputError where even 5 % past the snap would."""
+    import numpy as np
+
+    from ..mocks.physics import synthetic_curve
+    from ..protocols.pv import PVParams
+
+    curve = synthetic_curve(**keys)
+    up = keys["v_up"]
+    v, p, _ = curve.branch_arrays(curve.n_branches - 1)
+    over = v[(v > up) & (p > 0.85 * ceiling_kpa)]
+    d = PVParams()
+    volume = min(1.3 * up, (over[0] if over.size else np.inf) / d.precondition_factor,
+                 d.draw_ul / d.precondition_factor)
+    if volume < 1.05 * up:
+        why = (f"the rig's {ceiling_kpa:g} kPa ceiling" if over.size and over[0] / 1.5 < 1.05 * up
+               else f"the {d.draw_ul:g} µL the syringe draws (its snap takes {up:.0f} µL)")
+        raise InputError(f"an actuator with p_max {keys['p_max']:.1f} kPa cannot be "
+                         f"characterised past its snap within {why}")
+    return float(np.floor(volume))
+
+
+def actuator_record(specs) -> dict:
+    """The run file's ``actuator`` attribute from ``--actuator`` (at most one; none: unknown)."""
+    from ..records.actuators import Actuator, MetadataError, parse
+
+    specs = list(specs or ())
+    if len(specs) > 1:
+        raise InputError("--actuator: one actuator per run (a piano performance takes one per "
+                         "note as NOTE:SPEC)")
+    try:
+        return (parse(specs[0]) if specs else Actuator()).to_json()
+    except MetadataError as e:
+        raise InputError(str(e)) from None
