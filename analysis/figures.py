@@ -22,14 +22,14 @@ def _plt():
     return plt
 
 
-def _is_path(target) -> bool:
+def is_path(target) -> bool:
     return isinstance(target, (str, os.PathLike))
 
 
-def _canvas(target, panels: int, figsize: tuple):
+def canvas(target, panels: int, figsize: tuple):
     """(figure, list of ``panels`` axes) to draw on: a new figure of one row for a file path,
     else the caller's axes (ValueError unless there are exactly ``panels`` of them)."""
-    if _is_path(target):
+    if is_path(target):
         fig, axes = _plt().subplots(1, panels, figsize=figsize, constrained_layout=True,
                                     squeeze=False)
         return fig, list(axes[0])
@@ -40,10 +40,10 @@ def _canvas(target, panels: int, figsize: tuple):
     return axes[0].figure, axes
 
 
-def _save(fig, target):
+def save(fig, target):
     """Save and close ``fig`` where ``target`` is a path; returns it (its layout can still
     be asked for, as the tests do)."""
-    if _is_path(target):
+    if is_path(target):
         fig.savefig(target, dpi=150)
         _plt().close(fig)
     return fig
@@ -91,7 +91,7 @@ def threshold_points(analysis: dict) -> list[tuple[str, float, float]]:
 
 def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str = ""):
     """PV curve (Fig. 2A style): every step, the cycle average, the thresholds marked."""
-    fig, (ax,) = _canvas(path, 1, (6.4, 4.4))
+    fig, (ax,) = canvas(path, 1, (6.4, 4.4))
     v, p, d = (np.asarray(a) for a in (volume_ul, p_kpa, direction))
     ax.plot(v[d > 0], p[d > 0], ".", ms=1.5, color="tab:blue", alpha=0.35, label="inflation")
     ax.plot(v[d < 0], p[d < 0], ".", ms=1.5, color="tab:orange", alpha=0.35, label="deflation")
@@ -106,7 +106,7 @@ def pv_figure(volume_ul, p_kpa, direction, analysis: dict, path: str, title: str
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title)
     ax.legend(loc="best", fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str):
@@ -115,7 +115,7 @@ def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     deflation on the right, the noise level as a band, and the fitted slopes."""
     from matplotlib import colormaps
 
-    fig, (a, b) = _canvas(path, 2, (12, 4.6))
+    fig, (a, b) = canvas(path, 2, (12, 4.6))
     cmap = colormaps["viridis"]
     rows = analysis["flows"]
 
@@ -158,7 +158,7 @@ def sweep_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     h1, l1 = b.get_legend_handles_labels()
     h2, l2 = b2.get_legend_handles_labels()
     b.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
@@ -167,7 +167,7 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     (dashed), with both slopes in the legend."""
     from matplotlib import colormaps
 
-    fig, (a, b) = _canvas(path, 2, (12, 4.6))
+    fig, (a, b) = canvas(path, 2, (12, 4.6))
     cmap = colormaps["plasma"]
     rows = analysis["loads"]
     _segment_curves(a, m, segments,
@@ -194,19 +194,19 @@ def load_figure(m: dict, segments: list[dict], analysis: dict, path: str):
     b.set_ylabel("threshold (kPa)")
     b.set_title("B  isobaric thresholds against load")
     b.legend(fontsize=7)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str):
     """Fig. 2B: (i) p_max and p_min after N loading cycles, each on its own scale with its
     N = 0 value dashed; (ii) the PV curves of the first and the last characterisation."""
-    if _is_path(path):
+    if is_path(path):
         fig = _plt().figure(figsize=(11, 4.6), constrained_layout=True)
         grid = fig.add_gridspec(2, 2)
         top = fig.add_subplot(grid[0, 0])
         panels = [top, fig.add_subplot(grid[1, 0], sharex=top), fig.add_subplot(grid[:, 1])]
     else:
-        fig, panels = _canvas(path, 3, ())
+        fig, panels = canvas(path, 3, ())
     axes = {"p_max": panels[0], "p_min": panels[1]}
     a2 = panels[2]
     chars = analysis["characterisations"]
@@ -236,7 +236,7 @@ def fatigue_figure(m: dict, pv_cycles: int, analysis: dict, path: str):
     a2.set_ylabel("pressure p (kPa)")
     a2.set_title("PV curves, first and last characterisation", fontsize=9)
     a2.legend(fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _rows(boxes, gap_px: float) -> list[int]:
@@ -270,7 +270,7 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str):
     """Fig. 4F: the supply pressure against time, each actuator's thresholds as lines, every
     snap marked where its key closed (▲) or opened (▽), the notes played above (in as many
     rows as it takes for no two to touch)."""
-    fig, (ax,) = _canvas(path, 1, (12, 4.8))
+    fig, (ax,) = canvas(path, 1, (12, 4.8))
     t = np.asarray(t_s, float)
     t0 = t[0] if t.size else 0.0
     ax.plot(t - t0, p_kpa, color="k", lw=0.8, label="supply pressure")
@@ -318,13 +318,13 @@ def piano_figure(t_s, p_kpa, keys: list[dict], analysis: dict, path: str):
         h = max(lab.get_window_extent(renderer).height for lab in right) * 1.1 / px_per_kpa
         for lab, y in zip(right, _spread([th[n]["p_max_kpa"] for n in names], h)):
             lab.set_y(y)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def pv_family_figure(curves: list[tuple], path: str, title: str = ""):
     """Fig. 4E: the measured PV curves of several actuators on one axis, each in its colour
     with its thresholds marked. ``curves``: (name, volume_ul, p_kpa, analysis) each."""
-    fig, (ax,) = _canvas(path, 1, (7.0, 4.6))
+    fig, (ax,) = canvas(path, 1, (7.0, 4.6))
     for i, (name, v, p, analysis) in enumerate(curves):
         c = f"C{i % 10}"
         ax.plot(np.asarray(v), np.asarray(p), lw=0.6, color=c, alpha=0.8, label=name)
@@ -334,4 +334,4 @@ def pv_family_figure(curves: list[tuple], path: str, title: str = ""):
     ax.set_ylabel("pressure p (kPa)")
     ax.set_title(title or "measured PV curves (▲ p_max, ▼ p_min)")
     ax.legend(fontsize=8, ncol=2)
-    return _save(fig, path)
+    return save(fig, path)

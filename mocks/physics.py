@@ -274,6 +274,10 @@ class ActuatorModel:
       ``1/visco_cycles`` of the way to ``visco_kpa_max``, and at rest it recovers with time
       constant ``visco_recovery_s``. The paper: 0.5 kPa after 1000 cycles, gone after an hour.
     * Burst above ``burst_kpa``: the actuator leaks everything and reads 0 kPa from then on.
+    * Stress relaxation (a standard linear solid in pressure): the pressure is the elastic
+      one less ``q``, which follows ``relax`` times the elastic pressure with time constant
+      ``relax_tau_s``; at constant volume the pressure decays exponentially by the fraction
+      ``relax`` of it, with exactly that time constant. Off by default (``relax`` 0).
     """
 
     curve: PVCurve
@@ -294,6 +298,10 @@ class ActuatorModel:
     burst: bool = False
     visco_kpa: float = 0.0
     visco_t: float | None = None  # since when the shift recovers (None: under loading)
+    relax: float = 0.0
+    relax_tau_s: float = 60.0
+    relax_q: float = 0.0  # the relaxed part of the pressure (kPa) at relax_t
+    relax_t: float | None = None
 
     def scale(self) -> float:
         return ((1.0 + self.mullins * np.exp(-self.cycles / self.mullins_cycles))
@@ -317,6 +325,53 @@ class ActuatorModel:
         if self.visco_t is not None and t > self.visco_t:
             self.visco_kpa *= float(np.exp(-(t - self.visco_t) / self.visco_recovery_s))
             self.visco_t = float(t)
+
+    def relaxed(self, t: np.ndarray, p_el: np.ndarray) -> np.ndarray:
+        """The pressure (kPa) at ascending times ``t`` (s) after stress relaxation, from the
+        elastic pressure ``p_el`` there; advances the relaxation's state. The exact update
+        of dq/dt = (relax p_el - q) / tau over each interval, p_el held."""
+        if not self.relax or t.size == 0:
+            return p_el
+        t = np.asarray(t, float)
+        p_el = np.asarray(p_el, float)
+        t0 = float(t[0]) if self.relax_t is None else self.relax_t
+        a = np.exp(-np.maximum(np.diff(np.concatenate([[t0], t])), 0.0) / self.relax_tau_s)
+        u = (1.0 - a) * self.relax * p_el
+        q = np.empty(t.size)
+        qk = self.relax_q
+        if t.size > 2 and np.allclose(a[1:], a[1]):  # a uniform stretch: one linear filter
+            from scipy.signal import lfilter
+
+            q[0] = qk = a[0] * qk + u[0]
+            q[1:] = lfilter([1.0], [1.0, -a[1]], u[1:], zi=[a[1] * qk])[0]
+        else:
+            for k in range(t.size):
+                qk = a[k] * qk + u[k]
+                q[k] = qk
+        self.relax_q, self.relax_t = float(q[-1]), float(t[-1])
+        return p_el - q
+
+    def replay_relaxation(self, t, p, until_s: float) -> None:
+        """The relaxation's state at ``until_s`` after the recorded pressures ``p`` (kPa) at
+        times ``t`` (s, a resumed run's record: p is the elastic pressure less q, so q
+        follows from it), the volume held from the last record on (the pump stops where it
+        is when a run ends)."""
+        if not self.relax:
+            return
+        t, p = np.asarray(t, float), np.asarray(p, float)
+        m = np.isfinite(t) & np.isfinite(p)
+        t, p = t[m], p[m]
+        order = np.argsort(t, kind="stable")
+        t, p = t[order], p[order]
+        r, tau, q, prev = self.relax, self.relax_tau_s, 0.0, None
+        for tk, pk in zip(t, p):
+            a = 1.0 if prev is None else float(np.exp(-max(tk - prev, 0.0) / tau))
+            q = (a * q + (1.0 - a) * r * pk) / (1.0 - (1.0 - a) * r)
+            prev = tk
+        if prev is not None and until_s > prev:
+            eq = r * (p[-1] + q)
+            q = eq + (q - eq) * float(np.exp(-(until_s - prev) / tau))
+        self.relax_q, self.relax_t = q, float(until_s)
 
     def respond_volume(self, v: np.ndarray, dvdt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pressure and apex height along a volume history; updates branch and cycle count."""

@@ -136,7 +136,7 @@ def parse_actuator_spec(spec: str) -> dict:
             "vup": "v_up", "vdown": "v_down", "vend": "v_end", "stroke": "stroke_mm",
             "folds": "folds", "viscous": "viscous_kpa_s_per_ul", "drift": "drift_per_cycle",
             "mullins": "mullins", "visco": "visco_kpa_max", "viscocycles": "visco_cycles",
-            "viscorec": "visco_recovery_s"}
+            "viscorec": "visco_recovery_s", "relax": "relax", "relax_tau": "relax_tau_s"}
     out: dict = {}
     for tok in spec.replace(",", " ").split():
         m = re.fullmatch(r"([a-zA-Z_]+)=([-+0-9.eE]+)([a-zA-Z]*)", tok)
@@ -164,11 +164,14 @@ def parse_actuator_spec(spec: str) -> dict:
         raise PhysicsError(f"actuator spec {spec!r}: viscous, mullins and visco must be >= 0")
     if out.get("visco_cycles", 1) <= 0 or out.get("visco_recovery_s", 1) <= 0:
         raise PhysicsError(f"actuator spec {spec!r}: viscocycles and viscorec must be > 0")
+    if not 0 <= out.get("relax", 0) < 1 or out.get("relax_tau_s", 1) <= 0:
+        raise PhysicsError(f"actuator spec {spec!r}: relax is a fraction in [0, 1) and "
+                           "relax_tau a time > 0")
     return out
 
 
 MODEL_KEYS = ("viscous_kpa_s_per_ul", "drift_per_cycle", "mullins", "visco_kpa_max",
-              "visco_cycles", "visco_recovery_s")
+              "visco_cycles", "visco_recovery_s", "relax", "relax_tau_s")
 
 
 def actuator_from_spec(spec: str) -> tuple[ActuatorModel, dict]:
@@ -205,13 +208,19 @@ class SimRig:
         virtual: bool = True,
         clock_start_s: float = 0.0,
         history_ul=None,
+        history_t_s=None,
+        history_p_kpa=None,
         loading_history=(),
+        held_ul: float = 0.0,
     ) -> None:
         """``clock_start_s``: where the rig clock starts (a resume continues its run's clock);
         ``history_ul``: the volume history the actuator has already been through (a resumed
-        run's record), replayed so that it is the same, conditioned object;
+        run's record), replayed so that it is the same, conditioned object, and with
+        ``history_t_s`` and ``history_p_kpa`` (the record's times and pressures) its
+        stress relaxation's state at ``clock_start_s``;
         ``loading_history``: its stretches of cyclic loading through the valve as
-        (t_start, t_end, cycles), likewise."""
+        (t_start, t_end, cycles), likewise; ``held_ul``: the volume the actuator holds as the
+        rig starts (a run resumed in a hold at constant volume: the pump kept its place)."""
         self.config = config or builtin_sim()
         self.clock = (VirtualClock(clock_start_s) if virtual else RealClock(clock_start_s))
         self.noise = noise or Noise()
@@ -233,6 +242,8 @@ class SimRig:
             self.actuator.rest_from(t_b)
         self.actuator.rest_from(clock_start_s)
         self.actuator.relax_to(clock_start_s)
+        if history_t_s is not None and history_p_kpa is not None:
+            self.actuator.replay_relaxation(history_t_s, history_p_kpa, clock_start_s)
         self.line_actuators = line_actuators or {}
         self.air_ul = air_ul
         self.line = LineHistory(max_kpa=self.config.valve.full_scale_kpa, t0=clock_start_s)
@@ -252,10 +263,10 @@ class SimRig:
         self._offset = 0  # physical plunger position minus the firmware's counter (steps)
         self._ul_per_step = self.config.pump.ul_per_step
         self._pump_zero = 0  # syringe position (steps) when the actuator circuit was closed
-        self._vol_base = 0.0  # actuator volume at that moment (µL)
+        self._vol_base = float(held_ul)  # actuator volume at that moment (µL)
         self._lost_ul = 0.0  # leaked volume
         self._last_t = self.clock.now()
-        self._last_v = 0.0
+        self._last_v = float(held_ul)
         self._last_p = 0.0
         self._line_t = self.clock.now()
         self._contacts: dict[str, bool] = {k: False for k in self.line_actuators}
@@ -473,6 +484,7 @@ class SimRig:
                 self.actuator.branch, self.actuator.cycles, self.actuator.burst = snapshot
                 va = v - air_compliance_volume(p, self.air_ul)
                 p, _ = self.actuator.respond_volume(va, dvdt)
+            p = self.actuator.relaxed(t, p)
             self._last_t, self._last_v, self._last_p = float(t[-1]), float(v[-1]), float(p[-1])
             return p
 
@@ -533,10 +545,10 @@ class SimRig:
         """The truth a perfect sensor would read (for benchmarks): no state is advanced."""
         with self._lock:
             saved = (self.actuator.branch, self.actuator.cycles, self._last_t, self._last_v,
-                     self._last_p, self._lost_ul)
+                     self._last_p, self._lost_ul, self.actuator.relax_q, self.actuator.relax_t)
             p = self.true_pressure(t)
             (self.actuator.branch, self.actuator.cycles, self._last_t, self._last_v,
-             self._last_p, self._lost_ul) = saved
+             self._last_p, self._lost_ul, self.actuator.relax_q, self.actuator.relax_t) = saved
             return p
 
     def close(self) -> None:

@@ -65,9 +65,12 @@ class Wait:
 
 @dataclass
 class Zero:
-    """Zero-offset calibration of the transducer; returns the offset (V)."""
+    """Zero-offset calibration of the transducer; returns the offset (V). With
+    ``offset_v``, that offset (an earlier attempt's) is restored without measuring: a run
+    resumed under pressure, where no zero can be taken."""
 
     seconds: float = 1.0
+    offset_v: float | None = None
 
 
 @dataclass
@@ -114,6 +117,19 @@ class Play:
 @dataclass
 class Now:
     """Returns the rig clock's time (s): a plan that waits until a moment asks for it."""
+
+
+@dataclass
+class Log:
+    """Log the pressure for ``seconds`` with the pump and valve as they are (a hold at
+    constant volume, a step response): mains-period means at ``log_rate_hz`` to the samples
+    as phase 2 (``cycle`` = ``cycle``), checked against the ceiling and for an abort every
+    ``block_s``. Returns the number of rows logged."""
+
+    seconds: float
+    cycle: int = 0
+    log_rate_hz: float = LOG_RATE_HZ
+    block_s: float = 0.5
 
 
 @dataclass
@@ -379,6 +395,8 @@ class Engine:
             return rig.clock.now()
         if isinstance(msg, Play):
             return self._play(msg)
+        if isinstance(msg, Log):
+            return self._log(msg)
         if isinstance(msg, Draw):
             rig.pump.draw(msg.volume_ul, msg.rate_ul_s)
             self.emit({"type": "draw", "t_s": now(), "volume_ul": msg.volume_ul})
@@ -387,6 +405,11 @@ class Engine:
             rig.clock.sleep(msg.seconds)
             return None
         if isinstance(msg, Zero):
+            if msg.offset_v is not None:
+                rig.transducer.offset_v = float(msg.offset_v)
+                self.emit({"type": "zero", "t_s": now(), "offset_v": msg.offset_v,
+                           "restored": True})
+                return float(msg.offset_v)
             offset = rig.transducer.zero(msg.seconds)
             self.emit({"type": "zero", "t_s": now(), "offset_v": offset})
             return offset
@@ -498,6 +521,29 @@ class Engine:
                 rig.valve.vent()
                 rig.transducer.set_rate(rig.config.transducer.sample_rate_hz)
         return presses
+
+    def _log(self, msg: Log) -> int:
+        rig, clock = self.rig, self.rig.clock
+        rows = 0
+        rig.transducer.set_rate(msg.log_rate_hz)
+        try:
+            count = rig.transducer.per_period
+            end = clock.now() + msg.seconds
+            while clock.now() < end - 1e-9:
+                self._check_abort()
+                before = clock.now()
+                t, p, s = rig.transducer.read_means(min(end, before + msg.block_s))
+                if clock.now() <= before:  # less than a period was left to read
+                    clock.sleep(min(msg.block_s, end - before))
+                if p.size and float(p.max()) > self.limits.p_ceiling_kpa:
+                    raise InstrumentError("rig", f"overpressure while logging: {p.max():.1f} "
+                                          f"kPa > ceiling {self.limits.p_ceiling_kpa:g} kPa",
+                                          "the actuator's volume and the pump")
+                self._stream(t, p, s, count, msg.cycle)
+                rows += t.size
+        finally:
+            rig.transducer.set_rate(rig.config.transducer.sample_rate_hz)
+        return rows
 
     def _trace(self, rows, t, p, p_std, count: int, msg: Load, *, failed: bool) -> None:
         """The decimated raw record: the means of the cycles that are kept in full."""

@@ -4,16 +4,24 @@ Each protocol module of this package defines ``PROTOCOL``, a :class:`Protocol`: 
 its plan, its prompts, how a finished run file is analysed and which figure it draws. The run
 engine, the runner, ``snapbench analyze`` and ``snapbench figure`` go through this table, so a
 new protocol is one module here, its pure analysis in ``analysis/`` and one CLI module.
+
+A lab's own package adds protocols without touching this one: an entry point in the group
+``snapbench.protocols`` (:data:`ENTRY_POINTS`) naming a :class:`Protocol` or a module with
+``PROTOCOL`` (docs/protocols.md). A plugin that fails to load costs one warning line on
+stderr; everything else works.
 """
 
 from __future__ import annotations
 
 import importlib
 import pkgutil
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..errors import InputError
+from ..errors import InputError, one_line
+
+ENTRY_POINTS = "snapbench.protocols"
 
 
 @dataclass(frozen=True)
@@ -48,6 +56,7 @@ class Protocol:
     resumable: bool = True
     resume_state: Callable[[Any], tuple[dict, dict, float | None]] | None = None
     motor_prompts: tuple = ()  # prompts a motorised stopcock answers ([stopcock] motor_pin)
+    plugin: str | None = None  # the distribution that provides it; None: built in
 
 
 def stored_params(run, params_cls, what: str = "a valid plan"):
@@ -64,8 +73,15 @@ def stored_params(run, params_cls, what: str = "a valid plan"):
     return p
 
 
+_TABLE: dict[str, Protocol] | None = None
+
+
 def all_protocols() -> dict[str, Protocol]:
-    """Every protocol module's PROTOCOL, by name."""
+    """Every protocol, by name: this package's modules' PROTOCOL, then the installed
+    plugins' (a plugin may not take a built-in name). Loaded once per process."""
+    global _TABLE
+    if _TABLE is not None:
+        return _TABLE
     from . import __path__ as folder
 
     out = {}
@@ -74,13 +90,58 @@ def all_protocols() -> dict[str, Protocol]:
         proto = getattr(mod, "PROTOCOL", None)
         if isinstance(proto, Protocol):
             out[proto.name] = proto
+    for proto in plugins(builtin_names()):
+        out[proto.name] = proto
+    _TABLE = out
     return out
 
 
+_PLUGINS: list[Protocol] | None = None
+
+
+def builtin_names() -> set[str]:
+    """The names no plugin may take: this package's modules (each built-in protocol is the
+    module of its name), found without importing them."""
+    from . import __path__ as folder
+
+    return {m.name for m in pkgutil.iter_modules(folder)}
+
+
+def plugins(taken: set) -> list[Protocol]:
+    """The protocols installed packages register (entry points), none with a name in
+    ``taken`` (the built-in ones); one warning line for each that cannot be used. Loaded
+    once per process, without the built-in protocols (the CLI asks at every start)."""
+    global _PLUGINS
+    if _PLUGINS is not None:
+        return _PLUGINS
+    from dataclasses import replace
+    from importlib.metadata import entry_points
+
+    found = []
+    for ep in sorted(entry_points(group=ENTRY_POINTS), key=lambda e: e.name):
+        dist = getattr(ep.dist, "name", None) or ep.value
+        try:
+            obj = ep.load()
+            proto = obj if isinstance(obj, Protocol) else getattr(obj, "PROTOCOL", None)
+            if not isinstance(proto, Protocol):
+                raise TypeError(f"{ep.value} is not a snapbench Protocol")
+            if proto.name in taken:
+                raise ValueError(f"its name {proto.name!r} is taken")
+        except Exception as e:  # noqa: BLE001 - a broken plugin must not break the suite
+            sys.stderr.write(f"warning: protocol plugin {ep.name!r} ({dist}) not loaded: "
+                             f"{type(e).__name__}: {one_line(str(e), 200)}\n")
+            continue
+        taken = taken | {proto.name}
+        found.append(replace(proto, plugin=dist))
+    _PLUGINS = found
+    return found
+
+
 def get(name: str) -> Protocol:
-    """The protocol called ``name``; InputError naming the known ones otherwise."""
+    """The protocol called ``name``; InputError naming the known ones otherwise (a run file
+    of a plugin that is not installed here says so)."""
     protos = all_protocols()
     if name not in protos:
-        raise InputError(f"unknown protocol {name!r}: this snapbench runs "
-                         f"{', '.join(sorted(protos))}")
+        raise InputError(f"unknown protocol {name!r} (not built in, and no installed plugin "
+                         f"provides it): this snapbench runs {', '.join(sorted(protos))}")
     return protos[name]

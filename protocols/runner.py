@@ -140,7 +140,8 @@ def run_protocol(proto, out: str | Path, config: RigConfig, params, *, answers: 
                 # the same physical actuator: the one the run began with, and it has been
                 # through every stroke on record
                 sim_options = {**(sim_options or {}), "history_ul": run.samples["volume_ul"],
-                               **sim_more}
+                               "history_t_s": run.samples["t_s"],
+                               "history_p_kpa": run.samples["p_kpa"], **sim_more}
                 stored = _stored_actuator(run)
                 if stored is not None:
                     sim_options["actuator"] = stored

@@ -31,6 +31,7 @@ from snapbench.instruments.valve import ProportionalValve
 
 REASON = emulated_uno.skip_reason()
 pytestmark = [pytest.mark.skipif(REASON is not None, reason=REASON or ""),
+              pytest.mark.xdist_group("emulated-uno"),  # serially, on one worker
               pytest.mark.hil]
 CLI = [sys.executable, "-m", "snapbench.cli"]
 FULL_MV = 5000  # the valve's actual-value output at full scale, into A0 (feedback_full_scale 1)
