@@ -1,7 +1,8 @@
 """Solver speed: fast Algorithm 1 vs the plain transcription vs brute force, side by side.
 
 Exhaustive cell (n, h) = (9, 6): every one of the S(9,6) = 2646 sequences is solved by both
-solvers, with alpha, mu and eta computed from each; results must agree exactly. Brute force
+solvers (the fast one's counting search compiled, design/sequence/_kernel.py, loaded before
+the clock starts; the baseline is the fair transcription, baseline_algorithm1.py), with alpha, mu and eta computed from each; results must agree exactly. Brute force
 (checking Rule 5 on all (h!)^2 = 518,400 ordering pairs) is timed on a few sequences only and
 compared per sequence.
 
@@ -41,6 +42,9 @@ def main() -> None:
     args = ap.parse_args()
     n, h = args.n, args.h
     seqs = list(stats.all_sequences(n, h))
+    from snapbench.design.sequence import _kernel
+
+    _kernel.warm_up()  # compiled once per machine (numba's disk cache), not per run
 
     t0 = time.perf_counter()
     fast = []

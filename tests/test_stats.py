@@ -89,3 +89,26 @@ def test_monte_carlo_indices_distinct_and_seeded():
     assert a == stats.sample_indices(20, 8, 500, seed=4)
     assert len(set(a)) == 500
     assert all(0 <= i < stats.stirling2(20, 8) for i in a)
+
+
+def test_the_compiled_counting_search_is_the_search():
+    """The compiled path (every solution counted, none listed) explores and counts exactly
+    what the Python search does, on random sequences up to its symbol limit, and both
+    agree with brute force on small ones."""
+    import random
+
+    from oracles import rule5_pairs
+    from snapbench.design.sequence import solver
+
+    rng = random.Random(7)
+    for trial in range(300):
+        h = rng.randint(1, solver.KERNEL_MAX_H)
+        n = rng.randint(h, 3 * h)
+        w = list(range(h)) + [rng.randrange(h) for _ in range(n - h)]
+        rng.shuffle(w)
+        _, codes = solver.encode(w)
+        fast = solver.search(codes, h, max_solutions=0, count=True)[:2]
+        slow = solver.search(codes, h, max_solutions=0, count=True, deadline=1e18)[:2]
+        assert fast == slow, (w, fast, slow)
+        if h <= 4 and trial % 5 == 0:
+            assert fast[1] == len(rule5_pairs(w))

@@ -249,6 +249,7 @@ def linear_extensions(down: Sequence[int], h: int) -> Iterator[list[int]]:
 
 
 MAX_SYMBOLS = 500  # the search recurses once per actuator
+KERNEL_MAX_H = 10  # counting searches up to this many symbols run compiled (_kernel.MAX_H)
 
 
 class _Stop(Exception):
@@ -290,6 +291,13 @@ def search(
     if h > MAX_SYMBOLS:
         raise DesignError(f"{h} distinct symbols: at most {MAX_SYMBOLS} are supported")
     k = constraints or build_constraints(build_tables(codes, h))
+    if (count and max_solutions == 0 and not stop_at_first and deadline is None
+            and count_deadline is None and h <= KERNEL_MAX_H):
+        # counting only, no time limit: the same search compiled (S7.5's statistics)
+        from . import _kernel
+
+        explored, total = _kernel.count(k, h)
+        return explored, total, []
     forbid, above, below = k.forbid, k.above, k.below
     full = (1 << h) - 1
     listed: list[tuple[list[int], list[int]]] = []
