@@ -156,9 +156,13 @@ def _blocks(md: Path) -> list[str]:
     return [p.split("```", 1)[0] for p in parts]
 
 
-@pytest.mark.parametrize("k", range(len(_blocks(ROOT / "docs" / "python.md"))))
-def test_docs_python_examples_run(tmp_path, k):
-    code = _blocks(ROOT / "docs" / "python.md")[k]
+EXAMPLES = [("docs/python.md", k) for k in range(len(_blocks(ROOT / "docs" / "python.md")))]
+EXAMPLES += [("README.md", k) for k in range(len(_blocks(ROOT / "README.md")))]
+
+
+@pytest.mark.parametrize("doc,k", EXAMPLES)
+def test_the_python_examples_of_the_docs_run(tmp_path, doc, k):
+    code = _blocks(ROOT / doc)[k]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                        text=True, timeout=300, env=env)
@@ -166,7 +170,7 @@ def test_docs_python_examples_run(tmp_path, k):
     if k == 0:
         assert (tmp_path / "d5.png").stat().st_size > 10_000
         assert len(code.strip().splitlines()) < 30  # a notebook's cell, not a program
-    if k == 1:
+    if doc.startswith("docs") and k == 1:
         assert p.stdout.split() == ["aborted", "resumed", "3"]
 
 

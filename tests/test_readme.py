@@ -39,7 +39,9 @@ EXIT = {  # what the README says these end with
 def blocks():
     """The README's fenced blocks: (commands with their shown output or None, in order)."""
     out = []
-    for body in re.findall(r"```\n(.*?)```", README, re.S):
+    for lang, body in re.findall(r"```([a-z]*)\n(.*?)```", README, re.S):
+        if lang not in ("", "sh", "console"):  # a Python example: tests/test_api.py runs it
+            continue
         lines = body.rstrip("\n").split("\n")
         if any(line.startswith("$ ") for line in lines):
             cmd, shown = None, []
