@@ -57,7 +57,8 @@ class _Commands:
 
 class RunHandle:
     """A run going on in a background thread (:meth:`Bench.start`). ``pause()`` stops it
-    safely at its next checkpoint (pump stopped, valve vented) until ``resume()``;
+    safely at its next checkpoint (pump stopped, valve vented) until ``resume()``, and
+    returns once it has; ``state`` says "running", "paused" or "ended";
     ``stop()`` aborts it safely at once, its file resumable (``Bench.run(..., resume=True)``);
     ``wait()`` returns its :class:`RunResult` or raises what stopped it. A KeyboardInterrupt
     (a notebook's interrupt button) during ``wait()`` stops the run, waits for the rig to be
@@ -68,6 +69,8 @@ class RunHandle:
         self._commands = _Commands()
         self._result: RunResult | None = None
         self._error: BaseException | None = None
+        self._state = "running"  # "paused" between the engine's pause and resume events
+        self._changed = threading.Condition()
         # waited on instead of Thread.join: a join interrupted by Ctrl-C marks the thread
         # stopped in CPython <= 3.12, and a second join would return while it still runs
         self._done = threading.Event()
@@ -77,19 +80,39 @@ class RunHandle:
 
     def _main(self, target) -> None:
         try:
-            self._result = target(self._commands)
+            self._result = target(self._commands, self._on_event)
         except BaseException as e:  # noqa: BLE001 - handed to wait(), in the caller's thread
             self._error = e
         finally:
             self._done.set()
+            with self._changed:
+                self._state = "ended"
+                self._changed.notify_all()
+
+    def _on_event(self, ev: dict) -> None:
+        if ev["type"] in ("pause", "resume"):
+            with self._changed:
+                self._state = "paused" if ev["type"] == "pause" else "running"
+                self._changed.notify_all()
+
+    @property
+    def state(self) -> str:
+        """"running", "paused" (at a checkpoint, the rig safe) or "ended"."""
+        return self._state
 
     @property
     def running(self) -> bool:
         return not self._done.is_set()
 
-    def pause(self) -> None:
-        """Pause at the next checkpoint (the rig is made safe while paused)."""
+    def pause(self, wait: bool = True, timeout: float | None = None) -> bool:
+        """Pause at the next checkpoint (the rig is made safe while paused); with ``wait``,
+        return once it has paused (True) or ended first (False)."""
         self._commands.put("pause")
+        if not wait:
+            return False
+        with self._changed:
+            self._changed.wait_for(lambda: self._state != "running", timeout)
+            return self._state == "paused"
 
     def resume(self) -> None:
         """Continue a paused run."""
@@ -222,14 +245,15 @@ class Bench:
 
             link = start(print)
 
-        def target(commands: _Commands) -> RunResult:
+        def target(commands: _Commands, on_event) -> RunResult:
             controls = [commands, *([link] if link is not None else [])]
             try:
                 o = run_protocol(proto, out, self.config, p, answers=ans,
                                  sim_options=sim_options, actuator_meta=meta,
                                  simulated_meta=simulated, operator=self.operator,
                                  notes=notes, resume=resume, progress=progress,
-                                 sinks=[link] if link is not None else [], controls=controls)
+                                 sinks=[on_event, *([link] if link is not None else [])],
+                                 controls=controls)
             finally:
                 if link is not None:
                     link.finish()

@@ -81,24 +81,22 @@ def test_bad_input_is_the_named_error_before_anything_moves(tmp_path):
 
 
 def test_pause_resume_and_stop_are_methods_of_the_running_handle(tmp_path):
+    """Deterministic whatever the machine's speed: a pause lands at the next checkpoint,
+    which every run has (one per cycle, preconditioning included)."""
     with sb.Bench("sim") as bench:
         h = bench.start("pv", tmp_path / "h.h5", cycles=2)
-        time.sleep(0.8)
-        h.pause()
-        deadline = time.time() + 60
-        while "pause" not in _kinds(tmp_path / "h.h5") and time.time() < deadline:
-            time.sleep(0.2)
+        assert h.pause(timeout=120) and h.state == "paused"
         size = (tmp_path / "h.h5").stat().st_size
         time.sleep(1.0)
         assert h.running and (tmp_path / "h.h5").stat().st_size == size  # paused: no rows
         h.resume()
         res = h.wait(timeout=300)
-    assert res.status == "complete"
+    assert res.status == "complete" and h.state == "ended"
     kinds = _kinds(tmp_path / "h.h5")
     assert kinds.count("pause") == 1 and kinds.count("resume") == 1
     with sb.Bench("sim") as bench:
         h = bench.start("pv", tmp_path / "s.h5", cycles=3)
-        time.sleep(1.5)
+        assert h.pause(timeout=120)
         h.stop()
         assert h.wait(timeout=120).status == "aborted"
         assert sb.read_run(tmp_path / "s.h5").status == "aborted"
@@ -115,18 +113,20 @@ def _kinds(path) -> list[str]:
 
 def test_a_notebook_interrupt_stops_the_run_safely_at_once_and_it_resumes(tmp_path):
     """SIGINT (the notebook's interrupt button) during `bench.run`: KeyboardInterrupt
-    after the rig is safe, the file aborted, readable and resumable to a full run."""
+    after the rig is safe, the file aborted, readable and resumable to a full run. The run
+    is 30 cycles long (many seconds however fast the machine), the interrupt comes in its
+    preparation."""
     p = _py(f"""
         import snapbench as sb
         with sb.Bench("sim") as bench:
             try:
-                bench.run("pv", {str(tmp_path / 'k.h5')!r}, cycles=3)
+                bench.run("pv", {str(tmp_path / 'k.h5')!r}, cycles=30)
             except KeyboardInterrupt:
                 print("interrupted")
     """, tmp_path)
     deadline = time.time() + 120
     while time.time() < deadline and len(_kinds(tmp_path / "k.h5")) < 12:
-        time.sleep(0.2)
+        time.sleep(0.05)
     t0 = time.time()
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
@@ -135,8 +135,8 @@ def test_a_notebook_interrupt_stops_the_run_safely_at_once_and_it_resumes(tmp_pa
     run = sb.read_run(tmp_path / "k.h5")
     assert run.status == "aborted" and "safe" in [e["kind"] for e in run.events]
     with sb.Bench("sim") as bench:
-        res = bench.run("pv", tmp_path / "k.h5", resume=True, cycles=3)
-    assert res.status == "resumed" and len(res.analysis["cycles"]) == 3
+        res = bench.run("pv", tmp_path / "k.h5", resume=True, cycles=30)
+    assert res.status == "resumed" and len(res.analysis["cycles"]) == 30
 
 
 def test_design_tools_from_python():
@@ -171,7 +171,7 @@ def test_the_python_examples_of_the_docs_run(tmp_path, doc, k):
         assert (tmp_path / "d5.png").stat().st_size > 10_000
         assert len(code.strip().splitlines()) < 30  # a notebook's cell, not a program
     if doc.startswith("docs") and k == 1:
-        assert p.stdout.split() == ["aborted", "resumed", "3"]
+        assert p.stdout.split() == ["paused", "aborted", "resumed", "3"]
 
 
 def test_a_run_file_becomes_a_dataframe(tmp_path):
