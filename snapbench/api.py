@@ -114,9 +114,13 @@ class RunHandle:
             self._changed.wait_for(lambda: self._state != "running", timeout)
             return self._state == "paused"
 
-    def resume(self) -> None:
-        """Continue a paused run."""
+    def resume(self, wait: bool = True, timeout: float | None = None) -> None:
+        """Continue a paused run; with ``wait``, return once it runs again (or has ended),
+        so that a ``pause()`` right after it waits for the next checkpoint."""
         self._commands.put("resume")
+        if wait:
+            with self._changed:
+                self._changed.wait_for(lambda: self._state != "paused", timeout)
 
     def stop(self) -> None:
         """Abort safely at once; the file keeps every sealed cycle and can be resumed."""
