@@ -107,3 +107,14 @@ def actuator_record(specs) -> dict:
         return (parse(specs[0]) if specs else Actuator()).to_json()
     except MetadataError as e:
         raise InputError(str(e)) from None
+
+
+def with_stroke(params, simulated: dict):
+    """``params`` with a ``volume_ul`` of None replaced by the simulated actuator's own
+    stroke (``simulated["built"]``, from --world), or :data:`DEFAULT_VOLUME_UL`."""
+    from dataclasses import replace
+
+    if getattr(params, "volume_ul", 0) is not None:
+        return params
+    return replace(params, volume_ul=simulated.get("built", {}).get("pv_volume_ul",
+                                                                     DEFAULT_VOLUME_UL))

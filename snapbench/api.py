@@ -212,7 +212,7 @@ class Bench:
                  progress, params):
         from .protocols import registry
         from .protocols.engine import Answers
-        from .protocols.preparation import DEFAULT_VOLUME_UL, actuator_record, sim_setup
+        from .protocols.preparation import actuator_record, sim_setup, with_stroke
         from .protocols.runner import run_protocol
         from .records.actuators import Actuator
 
@@ -230,10 +230,7 @@ class Bench:
         sim_options, simulated = sim_setup(self.config, self.sim_actuator, self.faults,
                                            world=self.world, actuator=Actuator.from_json(meta))
         try:
-            p = proto.params(**params)
-            if getattr(p, "volume_ul", 0) is None:  # the simulated actuator's own stroke
-                p = dataclasses.replace(p, volume_ul=simulated.get("built", {}).get(
-                    "pv_volume_ul", DEFAULT_VOLUME_UL))
+            p = with_stroke(proto.params(**params), simulated)
             p.check()
         except (TypeError, ValueError) as e:
             raise InputError(f"{kind}: {e}") from None

@@ -24,6 +24,18 @@ def _bit(m):
 
 
 @njit(cache=True, nogil=True)
+def _closure(mask, rel):
+    """mask with rel[x] added for every x in it (one step of the transitive closure)."""
+    out = mask
+    m = mask
+    while m:
+        low = m & -m
+        m ^= low
+        out |= rel[_bit(low)]
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _linear_extensions(down, h, f):
     """Total orders of h symbols compatible with ``down`` (masks of predecessors): f[S] the
     orders of the down-set S, over the subsets in increasing order."""
@@ -83,18 +95,8 @@ def count_search(forbid, above, below, h):
                 lo |= 1 << a
         if not ok:
             continue
-        lc = lo
-        m = lo
-        while m:
-            low = m & -m
-            m ^= low
-            lc |= down[d, _bit(low)]
-        hc = hi
-        m = hi
-        while m:
-            low = m & -m
-            m ^= low
-            hc |= up[d, _bit(low)]
+        lc = _closure(lo, down[d])
+        hc = _closure(hi, up[d])
         if lc & hc:
             continue  # Rule 8 conflict
         up[d + 1, :] = up[d, :]

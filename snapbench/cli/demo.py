@@ -34,7 +34,7 @@ def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_k
     thresholds and G, the chart's volumes and initial slope at its geometry) and the PV run's
     stroke (µL)."""
     from ..mocks.worlds import curve_keys
-    from .running import pv_volume
+    from ..protocols.preparation import pv_volume
 
     keys = curve_keys(chart, theta, ts, ro_mm, p_max, p_min, g_kpa=g_kpa)
     return keys, pv_volume(keys, ceiling_kpa)
@@ -452,7 +452,7 @@ def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
     from ..protocols.engine import Answers
     from ..protocols.runner import run_protocol
     from .run_piano import _export_midi, piano_params, plan
-    from .running import sim_setup
+    from ..protocols.preparation import sim_setup
 
     doc = report["doc"]
     try:

@@ -224,6 +224,8 @@ def figure_cmd(path, out, salvage):
                            "be trusted")
         res = proto.analyze(run)
         proto.figure(run, res, out)
-    except (AnalysisError, RunFileError) as e:
+    except RunFileError as e:  # it names the file already
+        raise BadInput(str(e)) from None
+    except AnalysisError as e:
         raise BadInput(f"{path}: {e}") from None
     click.echo(f"{proto.title} -> {out}")

@@ -22,7 +22,7 @@ def rig_check(rig_file):
     for a simulated one (the built-in rig, a simulated DAQ). Exit status 1 if any failed."""
     from ..instruments.config import ConfigError, load
     from ..instruments.rig import check
-    from .running import sim_setup
+    from ..protocols.preparation import sim_setup
 
     try:
         cfg = load(rig_file)

@@ -10,8 +10,7 @@ import click
 
 from ..instruments.base import InstrumentError
 
-from ..protocols.preparation import (DEFAULT_VOLUME_UL, actuator_record, pv_volume,  # noqa: F401
-                                     sim_setup, world_actuator)
+from ..protocols.preparation import actuator_record, sim_setup, with_stroke
 from .common import EXIT_NO_SOLUTION, BadInput, writable_file
 
 WORLD_HELP = ("Simulated rig: build the actuator from this world's truth at --actuator's "
@@ -96,8 +95,6 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
             raise BadInput(f"{out} exists: choose another name, --resume it, or pass --overwrite")
     elif not os.path.exists(resume_file):
         raise BadInput(f"--resume {resume_file}: no such run file")
-    from dataclasses import replace
-
     from ..records.actuators import Actuator
 
     cfg = load(rig_file)
@@ -110,10 +107,7 @@ def execute(kind: str, params_of, show, *, rig_file, sim_actuator, sim_faults, o
     answers = (Answers.from_file(answers_file, proto.prompts) if answers_file
                else Answers(yes=yes, ask=input))
     try:
-        params = params_of(cfg)
-        if getattr(params, "volume_ul", 0) is None:  # the simulated actuator's own stroke
-            params = replace(params, volume_ul=simulated.get("built", {}).get(
-                "pv_volume_ul", DEFAULT_VOLUME_UL))
+        params = with_stroke(params_of(cfg), simulated)
         params.check()
     except ValueError as e:
         raise BadInput(str(e)) from None
