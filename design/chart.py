@@ -55,6 +55,10 @@ QUANTITIES = {
 DERIVED = {"p_ratio": ("p_min", "p_max"), "dv_ratio": ("dv_min", "dv")}
 
 
+BUCKLE_WARN = 0.98  # below this share of p_max, invert warns that 3D p_max may be lower
+FOLD_WARN = 0.5  # from this (smoothed) share of folded p_min states, invert warns about p_min
+
+
 class ChartError(InputError):
     """A query or target the chart cannot answer; the message says what can be reached."""
 

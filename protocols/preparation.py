@@ -1,9 +1,13 @@
 """What a run needs before its rig connects: the simulated rig's actuator and faults (built
 from a world's truth at a geometry, or from thresholds), the run file's actuator record,
-and a PV run's stroke. Shared by `snapbench run` and the library (:mod:`snapbench.api`):
-every check here runs before anything moves, and bad input is one :class:`InputError`."""
+and a PV run's stroke; the simulated piano's characterisation and the plan of its
+performance. Shared by `snapbench run`, `snapbench demo` and the library (:mod:`snapbench.api`,
+:mod:`snapbench.loop`): every check here runs before anything moves, and bad input is one
+:class:`InputError`."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from ..errors import InputError
 
@@ -118,3 +122,88 @@ def with_stroke(params, simulated: dict):
         return params
     return replace(params, volume_ul=simulated.get("built", {}).get("pv_volume_ul",
                                                                      DEFAULT_VOLUME_UL))
+
+
+def threshold_row(res: dict, source) -> dict:
+    """A PV run's thresholds and their spreads (kPa) as the piano's plan takes them."""
+    return {"p_max_kpa": res["p_max_kpa"], "p_min_kpa": res["p_min_kpa"],
+            "p_max_std_kpa": res.get("p_max_std_kpa") or 0.0,
+            "p_min_std_kpa": res.get("p_min_std_kpa") or 0.0, "source": str(source)}
+
+
+def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwrite: bool,
+                     actuators: dict | None = None, simulated: dict | None = None,
+                     say=None):
+    """PV-characterise every simulated actuator, one run file each beside ``out``
+    (``OUT.NOTE.pv.h5``); (thresholds, the conditioned actuators for the line). ``models``:
+    {note: (keys, PV volume µL)}, the keys as :func:`..mocks.rig.actuator_from_keys` takes
+    them; the run file's ``simulated`` attribute records them, so that `run pv --resume`
+    continues a killed characterisation with the same actuator. ``actuators``: per note, the
+    run file's ``actuator`` record (what the bench knows; default unknown but for its id);
+    ``simulated``: per note, more for its ``simulated`` attribute; ``say``: where each run's
+    line goes (default nowhere). InputError where a run file exists and not ``overwrite``."""
+    import os
+
+    from ..mocks.rig import actuator_from_keys
+    from . import registry
+    from .engine import Answers
+    from .pv import PVParams
+    from .runner import run_protocol
+
+    stem = Path(out).with_suffix("")
+    paths = {n: Path(f"{stem}.{n}.pv.h5") for n in models}
+    for p in paths.values():
+        if p.exists() and not overwrite:
+            raise InputError(f"{p} exists (an earlier characterisation): --overwrite replaces it")
+    th, line = {}, {}
+    for note, (keys, volume) in models.items():
+        act = actuator_from_keys(keys)
+        act.name = note
+        if os.path.exists(paths[note]):
+            os.unlink(paths[note])
+        if say:
+            say(f"characterising {note} (PV, {cycles} cycles) -> {paths[note]}")
+        res = run_protocol(registry.get("pv"), paths[note], cfg,
+                           PVParams(volume_ul=volume, cycles=cycles),
+                           answers=Answers(yes=yes, ask=input),
+                           sim_options={"actuator": act},
+                           actuator_meta=(actuators or {}).get(note) or {
+                               "id": f"sim piano {note}"},
+                           simulated_meta={"curve": keys, **(simulated or {}).get(note, {})},
+                           progress=False).analysis
+        th[note] = threshold_row(res, paths[note])
+        line[note] = act  # the same actuator, conditioned by its characterisation
+    return th, line
+
+
+def plan(notes, th: dict, gap_kpa: float, high_kpa: float):
+    """The performance of ``notes`` on the thresholds ``th`` (rows as :func:`threshold_row` makes them):
+    (signal, levels kPa, s_max, s_min); raises :class:`..design.performance.Refused`."""
+    from ..design.performance import Measured, plan_performance
+
+    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
+                            r["p_min_std_kpa"]) for n, r in th.items()}
+    return plan_performance(notes, measured, gap_kpa=gap_kpa, high_kpa=high_kpa)
+
+
+def piano_params(notes, th: dict, sig, levels, s_max, s_min, step_s: float, gap_kpa: float):
+    """The piano protocol's parameters for a planned performance."""
+    from .piano import PianoParams
+
+    steps = [list(x) for x in list(sig.preparation) + list(sig.performance)]
+    return PianoParams(notes=tuple(notes), thresholds=th, steps=tuple(steps),
+                       levels_kpa=tuple(levels), preparation_steps=len(sig.preparation),
+                       preparation_notes=tuple(sig.preparation_notes), s_max=tuple(s_max),
+                       s_min=tuple(s_min), step_s=step_s, gap_kpa=gap_kpa)
+
+
+def export_midi(path) -> tuple[Path, int]:
+    """FILE.mid beside the piano run file ``path``, of the notes its keys sounded: (its path,
+    how many notes)."""
+    from ..design.sequence.melodies import write_performance
+    from ..records import runfile
+    from .piano import key_events
+
+    mid = Path(path).with_suffix(".mid")
+    n = write_performance(mid, key_events(runfile.read(path)))
+    return mid, n

@@ -172,6 +172,10 @@ def test_the_python_examples_of_the_docs_run(tmp_path, doc, k):
         assert len(code.strip().splitlines()) < 30  # a notebook's cell, not a program
     if doc.startswith("docs") and k == 1:
         assert p.stdout.split() == ["paused", "aborted", "resumed", "3"]
+    if doc.startswith("docs") and "ClosedLoop" in code:  # every step said its result
+        lines = p.stdout.splitlines()
+        assert lines[0] == str(["D4", "G4", "A4", "B4", "C5", "D5"]) and "True" in lines
+        assert (tmp_path / "loop" / "report.html").stat().st_size > 100_000
 
 
 def test_a_run_file_becomes_a_dataframe(tmp_path):
@@ -190,6 +194,6 @@ def test_mypy_checks_the_public_module():
     """The public module's type hints hold (mypy, the test extra; CI runs this test)."""
     p = subprocess.run([sys.executable, "-m", "mypy", "--ignore-missing-imports",
                         "--follow-imports=silent", "--no-error-summary",
-                        "snapbench/api.py", "snapbench/__init__.py"],
+                        "snapbench/api.py", "snapbench/loop.py", "snapbench/__init__.py"],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr

@@ -404,8 +404,8 @@ def test_an_earlier_demo_is_not_overwritten(tmp_path, name):
 def test_the_demos_yield_builds_both_placements_on_the_same_draws(tmp_path, chart, ode,
                                                                   placements, monkeypatch):
     """The issue's "side by side on the same samples": one set of draws, from seed + 1, for
-    both placements."""
-    from snapbench.cli import demo
+    both placements (the loop's step 6, as the demo runs it)."""
+    from snapbench.loop import ClosedLoop
 
     seen = []
     real = cl.build
@@ -415,15 +415,17 @@ def test_the_demos_yield_builds_both_placements_on_the_same_draws(tmp_path, char
         return real(chart, acts, g_kpa, ro_mm, tol, d)
 
     monkeypatch.setattr(cl, "build", spy)
-    report = {"doc": {}, "figures": {}}
-    demo._yield(report, chart, placements, ODE, ode, 701.0, 10.0, cl.Tolerances(),
-                cl.PLAY_GAP_KPA, 60.0, 50, 4, 1, None, tmp_path, lambda *a: None)
+    loop = ClosedLoop(ODE, tmp_path / "d", seed=4, builds=50, workers=1)
+    assert loop.orderings().s_max == ode.s_max
+    r = loop.new_round()
+    r.designs = placements
+    r.yield_()
     assert len(seen) == 2
     want = cl.Draws.sample(50, 6, 5)
     for _, g, ts, align in seen:
         assert np.array_equal(g, want.g) and np.array_equal(ts, want.ts)
         assert np.array_equal(align, want.align)
-    assert set(report["doc"]["yield"]) == {"rules", "robust"}
+    assert set(r.doc["yield"]) == {"rules", "robust"}
 
 
 def test_a_killed_characterisation_resumes_with_the_built_actuator(tmp_path, demo):

@@ -5,17 +5,12 @@ from __future__ import annotations
 
 import json
 import sys
-import time
-from pathlib import Path
 
 import click
 
 from ..errors import InputError, read_number
 from .common import (CALIBRATION, EXIT_NO_SOLUTION, JSON, RO, STUDY, BadInput, cli, length_mm,
                      midi_voice, pressure_kpa, read_melody)
-
-STEPS = 6
-
 
 def _percent(text: str, name: str) -> float:
     t = (text or "").strip()
@@ -26,73 +21,6 @@ def _percent(text: str, name: str) -> float:
     if not 0 <= v < 1:
         raise BadInput(f"{name} {text!r}: give a share such as 5% or 0.05")
     return v
-
-
-def _curve(chart, theta, ts, ro_mm: float, p_max: float, p_min: float, ceiling_kpa: float,
-           g_kpa: float):
-    """A built actuator's simulated PV curve (:func:`..mocks.worlds.curve_keys`: its true
-    thresholds and G, the chart's volumes and initial slope at its geometry) and the PV run's
-    stroke (µL)."""
-    from ..mocks.worlds import curve_keys
-    from ..protocols.preparation import pv_volume
-
-    keys = curve_keys(chart, theta, ts, ro_mm, p_max, p_min, g_kpa=g_kpa)
-    return keys, pv_volume(keys, ceiling_kpa)
-
-
-def _cautions(chart, a) -> list[str]:
-    """Where the chart is least trustworthy at an actuator's geometry (as `design invert`
-    warns): the cone buckles before its axisymmetric p_max, or the p_min state is folded."""
-    from .design_shell import BUCKLE_WARN, FOLD_WARN
-
-    out = []
-    q = chart.quantities
-    if "buckle" in q and float(chart.value("buckle", a.theta_deg, a.ts_over_ro)) < BUCKLE_WARN:
-        out.append("buckles before its axisymmetric p_max: a real shell's p_max may be lower")
-    if "fold" in q and float(chart.value("fold", a.theta_deg, a.ts_over_ro)) >= FOLD_WARN:
-        out.append("the p_min state is folded through itself: p_min least trustworthy")
-    return out
-
-
-def _keys_for(cfg, names: list[str]):
-    """The simulated rig with a key contact for every note of the melody: the keyboard's
-    (D4 G4 A4 B4 C5 D5 on pins 4-8 and 10) where it has them, free digital pins otherwise."""
-    from dataclasses import replace
-
-    pins = {n: p for n, p in cfg.keys.pins.items() if n in names}
-    used = {cfg.pump.step_pin, cfg.pump.dir_pin, cfg.valve.pin, *pins.values()}
-    free = [p for p in range(2, 20) if p not in used]  # an Uno's D2-D13 and A0-A5 (D14-D19)
-    rest = [n for n in names if n not in pins]
-    if len(rest) > len(free):
-        raise BadInput(f"the melody has {len(names)} notes: the simulated keyboard wires at "
-                       f"most {len(pins) + len(free)} key contacts")
-    pins.update(zip(rest, free))
-    return replace(cfg, keys=replace(cfg.keys, pins=pins))
-
-
-def _write(report: dict) -> None:
-    """The report's figures, from what the chain has done so far, and the page."""
-    from ..report import draw_figures, write_report
-
-    drawn = draw_figures(report["doc"], report["chart"], report["folder"])
-    report["figures"] = {name: path for name, (path, _) in drawn.items()}
-    write_report(report["doc"]["report"], report)
-
-
-def _stop(report: dict, as_json: bool, step: int, what: str, why: str, top=None) -> None:
-    """Stop the chain at ``step``: the report says where and why; exit status 1. ``top``: the
-    demo's own report, when ``report`` is an earlier round's (it says the round stopped)."""
-    doc = report["doc"]
-    doc.update(correct=False, stopped={"step": step, "what": what, "reason": why})
-    click.echo(f"step {step}/{STEPS} ({what}): {why}", err=True)
-    _write(report)
-    if top is not None and top is not report:
-        top["doc"].update(correct=False, stopped={**doc["stopped"], "report": doc["report"]})
-        _write(top)
-        doc = top["doc"]
-    if as_json:
-        click.echo(json.dumps(doc))
-    sys.exit(EXIT_NO_SOLUTION)
 
 
 @cli.command("demo", short_help="The closed loop: melody, design, build, characterise, play.")
@@ -179,11 +107,8 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     Exit status: 0 the melody played exactly, 1 stopped or a note wrong, 2 bad input.
     """
     from ..design import closedloop as cl
-    from ..design.demonstrator import MATERIALS
-    from ..design.sequence import solver as sequence
-    from .design_shell import load_chart
+    from ..loop import ClosedLoop, Stopped
 
-    t0 = time.monotonic()
     if melody is None and notes_text is None and midi is None:
         melody = "ode-to-joy"
     notes = read_melody(melody, notes_text, midi, track, channel)
@@ -202,284 +127,24 @@ def demo(melody, notes_text, midi, track, channel, material, ro_text, placement,
     ro = length_mm(ro_text, "--ro")
     if scheduler and not scheduler.startswith(("tcp://", "tls://")):
         raise BadInput(f"--scheduler {scheduler!r}: give an address such as tcp://HOST:8786")
-    out = Path(folder)
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {folder}: is a file; give a folder")
-    earlier = [p.name for p in (out.glob("*") if out.is_dir() else ())
-               if p.name == "report.html" or p.name.startswith(("piano.", "round-"))]
-    if earlier and not overwrite:
-        raise BadInput(f"--out {folder} holds an earlier demo ({', '.join(sorted(earlier)[:3])}"
-                       f"{', ...' if len(earlier) > 3 else ''}): choose another folder or pass "
-                       "--overwrite")
+    loop = ClosedLoop(notes, folder, material=material, ro_mm=ro, placement=placement, tol=tol,
+                      nominal=nominal, seed=seed, builds=builds, workers=workers,
+                      scheduler=scheduler, play_gap_kpa=play_gap, supply_kpa=supply,
+                      pv_cycles=pv_cycles, step_s=step_s, overwrite=overwrite,
+                      world=world_name, calibration=calibration, study=study,
+                      say=lambda s: click.echo(s, err=True))
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise BadInput(f"--out {folder}: cannot create it ({e.strerror or e})") from None
-    # the rounds' catalog indexes this demo's runs only (an earlier demo's are being replaced)
-    (out / "catalog.sqlite").unlink(missing_ok=True)
-    base = load_chart(study)
-    chart = base
-    if calibration:
-        from ..design.calibration import Calibration
-
-        chart = Calibration.load(calibration).chart(base, material)
-    truth = base
-    if world_name != "chart":
-        from ..mocks.worlds import world
-
-        truth = world(world_name).truth(base)
-    n_rounds = rounds or (1 if world_name == "chart" else 2)
-    g_kpa = MATERIALS[material]
-    say = lambda s: click.echo(s, err=True)  # noqa: E731
-    doc: dict = {"intended": list(notes), "played": [], "correct": False,
-                 "material": material, "g_kpa": g_kpa, "ro_mm": ro, "placement": placement,
-                 "tolerances": vars(tol), "nominal": nominal, "seed": seed,
-                 "world": world_name, "report": str(out / "report.html"), "rounds": []}
-    report = {"doc": doc, "figures": {}, "chart": chart, "folder": out}
-
-    # 1. qualitative design
-    res = sequence.solve(list(notes), max_solutions=1)
-    if not res.feasible:
-        why = sequence.explain_unplayable(list(notes)) or "no solution"
-        doc["witness"] = why
-        _stop(report, as_json, 1, "orderings", "no threshold ordering plays this melody: "
-              + " ".join(why.splitlines()[:2]))
-    sol = res.solutions[0]
-    doc.update(s_max=list(sol.s_max), s_min=list(sol.s_min))
-    say(f"step 1/{STEPS} (orderings): s_max {' < '.join(map(str, sol.s_max))}; "
-        f"s_min {' < '.join(map(str, sol.s_min))}")
-
-    ctx = dict(notes=notes, sol=sol, material=material, g_kpa=g_kpa, ro=ro, tol=tol,
-               placement=placement, nominal=nominal, seed=seed, builds=builds,
-               workers=workers, scheduler=scheduler, play_gap=play_gap, supply=supply,
-               pv_cycles=pv_cycles, step_s=step_s, overwrite=overwrite, truth=truth,
-               world=world_name, as_json=as_json, say=say, top=report)
-    cal_path = calibration
-    for k in range(1, n_rounds + 1):
-        final = k == n_rounds
-        if n_rounds > 1:
-            say(f"round {k}/{n_rounds}: designed on the "
-                + (f"chart calibrated by {cal_path}" if cal_path else "model's chart"))
-        if final:
-            rdoc, rreport = doc, report
-        else:  # an earlier round: its own files, figures and page in FOLDER/round-K
-            sub = out / f"round-{k}"
-            sub.mkdir(exist_ok=True)
-            rdoc = {key: doc[key] for key in ("intended", "played", "correct", "material",
-                                              "g_kpa", "ro_mm", "placement", "tolerances",
-                                              "nominal", "seed", "world", "s_max", "s_min")}
-            rdoc["report"] = str(sub / "report.html")
-            rreport = {"doc": rdoc, "figures": {}, "chart": chart, "folder": sub}
-        rreport["chart"] = chart
-        rdoc["calibration"] = cal_path
-        _round(rreport, ctx, chart, k, final)
-        doc["rounds"].append({"round": k, "calibrated": cal_path is not None,
-                              "calibration": cal_path, "correct": bool(rdoc.get("correct")),
-                              "played": len(rdoc.get("played", [])),
-                              "yield": rdoc.get("yield", {}).get(placement),
-                              "stopped": rdoc.get("stopped"), "report": rdoc["report"],
-                              "design": [{x: a[x] for x in ("name", "theta_deg", "ts_over_ro")}
-                                         for a in rdoc.get("designs", {}).get(placement, [])]})
-        if not final:
-            _write(rreport)
-            cal_path = str(out / f"calibration-{k}.json")
-            chart = _recalibrate(base, out, k, material, cal_path, say)
-    doc["seconds"] = round(time.monotonic() - t0, 1)
-    _write(report)
+        doc = loop.run(rounds)
+    except Stopped as e:
+        if as_json:
+            click.echo(json.dumps(e.doc))
+        sys.exit(EXIT_NO_SOLUTION)
     if as_json:
         click.echo(json.dumps(doc))
     else:
         _show(doc)
     if not doc["correct"]:
         sys.exit(EXIT_NO_SOLUTION)
-
-
-def _recalibrate(base, out: Path, k: int, material: str, cal_path: str, say):
-    """Index the PV runs of rounds 1 to ``k`` into FOLDER/catalog.sqlite and calibrate the
-    chart on them (as `runs index` and `design calibrate` do): the next round's chart."""
-    from ..design.calibration import calibrate
-    from ..records.catalog import connect, index, select
-
-    con = connect(out / "catalog.sqlite")
-    try:
-        index(con, [out / f"round-{j}" for j in range(1, k + 1)])
-        rows = select(con, "protocol = pv")
-    finally:
-        con.close()
-    cal = calibrate(rows, base)
-    cal.save(base, cal_path)
-    f = cal.fields[material]
-    say(f"calibrated on {len(cal.measurements)} measured actuators -> {cal_path} (p_min/G "
-        f"discrepancy amplitude {f['p_min'].amplitude:.2g})")
-    return cal.chart(base, material)
-
-
-def _round(report: dict, c: dict, chart, k: int, final: bool) -> None:
-    """Steps 2-6 of one round on ``chart`` into ``report["folder"]``; a stop before anything
-    is measured ends the demo (as :func:`_stop`), a performance that fails does not."""
-    from ..design import closedloop as cl
-    from ..design.demonstrator import DemonstratorError
-
-    doc, out, say = report["doc"], report["folder"], c["say"]
-    sol, ro, tol, g_kpa = c["sol"], c["ro"], c["tol"], c["g_kpa"]
-    placement, seed = c["placement"], c["seed"]
-    # 2. placement and geometry
-    inset = tol.reach(ro)
-    designs, why = {}, {}
-    try:
-        designs["rules"], relax, floor = cl.rules_placement(
-            chart, sol.s_max, sol.s_min, g_kpa, supply_kpa=c["supply"], inset=inset,
-            play_gap_kpa=c["play_gap"])
-        doc.update(rules_relaxed=relax, rules_floor_kpa=floor)
-    except DemonstratorError as e:
-        why["rules"] = str(e)
-    try:
-        designs["robust"] = cl.robust_placement(chart, sol.s_max, sol.s_min, g_kpa, ro, tol,
-                                                gap_kpa=c["play_gap"], supply_kpa=c["supply"],
-                                                start=designs.get("rules"))
-    except DemonstratorError as e:
-        why["robust"] = str(e)
-    if placement not in designs:
-        _stop(report, c["as_json"], 2, "placement", f"the thresholds cannot be placed: "
-              f"{why[placement]}; nothing was built and nothing moved", c["top"])
-    acts = designs[placement]
-    doc["designs"] = {name: [a.__dict__ for a in v] for name, v in designs.items()}
-    relaxed = (f" (sensitivity limits x{doc['rules_relaxed']:g})"
-               if doc.get("rules_relaxed", 1) != 1 else "")
-    say(f"step 2/{STEPS} (placement, {placement}{relaxed if placement == 'rules' else ''}): "
-        + ", ".join(f"{a.name} {a.p_max_kpa:.1f}/{a.p_min_kpa:.1f} kPa" for a in acts))
-
-    # 3. manufacture: each round casts anew (round 1 keeps the seed's draws as before)
-    draws = cl.Draws.sample(1, len(acts), seed if k == 1 else _round_seed(seed, k))
-    built = cl.build(c["truth"], acts, g_kpa, ro, cl.Tolerances.none() if c["nominal"] else tol,
-                     draws)
-    from ..instruments.config import load
-
-    cfg = _keys_for(load("sim"), [a.name for a in acts])
-    models, truth = {}, {}
-    for i, a in enumerate(acts):
-        pmax, pmin = float(built.p_max[0, i]), float(built.p_min[0, i])
-        models[a.name] = _curve(chart.base if hasattr(chart, "base") else chart,
-                                built.theta_deg[0, i], built.ts_over_ro[0, i], ro, pmax, pmin,
-                                cfg.valve.max_kpa, float(built.g_kpa[0, i]))
-        truth[a.name] = {"p_max": pmax, "p_min": pmin, "g_kpa": float(built.g_kpa[0, i]),
-                         "theta_deg": float(built.theta_deg[0, i]),
-                         "ts_over_ro": float(built.ts_over_ro[0, i])}
-    say(f"step 3/{STEPS} (manufacture{', nominal' if c['nominal'] else f', seed {seed}'}): G "
-        + ", ".join(f"{n} {t['g_kpa']:.0f}" for n, t in truth.items()) + " kPa")
-
-    # 4. characterisation
-    from .run_piano import characterise_sim
-
-    from ..records.actuators import RI_OVER_RO, Actuator
-
-    perf = out / "piano.h5"
-    batch = f"demo-{seed}" if k == 1 else f"demo-{seed}-r{k}"
-    # what the bench knows of each casting: the designed geometry, the material, the batch
-    records = {a.name: Actuator(id=f"demo-{a.name}" + ("" if k == 1 else f"-r{k}"),
-                                theta_s_deg=a.theta_deg, t_s_mm=a.ts_over_ro * ro, r_o_mm=ro,
-                                r_i_mm=RI_OVER_RO * ro, material=c["material"],
-                                batch=batch).to_json() for a in acts}
-    th, line = characterise_sim(cfg, models, str(perf), c["pv_cycles"], True, c["overwrite"],
-                                actuators=records,
-                                simulated={n: {"built": t, "world": c["world"]}
-                                           for n, t in truth.items()})
-    lost = [n for n, r in th.items() if r["p_max_kpa"] is None or r["p_min_kpa"] is None]
-    if lost:
-        _stop(report, c["as_json"], 4, "characterisation", f"the PV runs of {', '.join(lost)} "
-              "found no p_max or p_min (their run files say more)", c["top"])
-    doc["actuators"] = [{"name": a.name, "record": records[a.name],
-                         "theta_deg": a.theta_deg, "ts_over_ro": a.ts_over_ro,
-                         "p_max_kpa_design": a.p_max_kpa, "p_min_kpa_design": a.p_min_kpa,
-                         "p_max_kpa_true": truth[a.name]["p_max"],
-                         "p_min_kpa_true": truth[a.name]["p_min"],
-                         "g_kpa_true": truth[a.name]["g_kpa"],
-                         "p_max_kpa_measured": th[a.name]["p_max_kpa"],
-                         "p_min_kpa_measured": th[a.name]["p_min_kpa"],
-                         "pv_run": str(th[a.name]["source"]),
-                         "cautions": _cautions(chart, a)} for a in acts]
-    say(f"step 4/{STEPS} (characterisation): measured "
-        + ", ".join(f"{n} {r['p_max_kpa']:.2f}/{r['p_min_kpa']:.2f}" for n, r in th.items())
-        + " kPa")
-
-    # 5. the performance (a refusal is reported, and the yield still computed)
-    _perform(report, c["notes"], th, line, cfg, perf, c["play_gap"], c["step_s"], say)
-    # 6. the yield: builds of the world's truth, judged by the chain
-    if c["builds"]:
-        _yield(report, chart, designs, c["notes"], sol, g_kpa, ro, tol, c["play_gap"],
-               c["supply"], c["builds"], seed, c["workers"], c["scheduler"], out, say,
-               truth=c["truth"])
-
-
-def _round_seed(seed: int, k: int) -> int:
-    """Round k's casting seed: independent of round 1's (``seed``) and of the yield's."""
-    import numpy as np
-
-    return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
-
-
-def _yield(report, chart, designs, notes, sol, g_kpa, ro, tol, play_gap, supply, builds, seed,
-           workers, scheduler, out: Path, say, truth=None) -> None:
-    """The yield of each placement: ``builds`` builds whose thresholds are ``truth``'s (the
-    simulated world's; default the chart's), the same draws for every placement and round."""
-    from ..design import closedloop as cl
-
-    draws = cl.Draws.sample(builds, len(sol.s_max), seed + 1)
-    t = time.monotonic()
-    results = {}
-    from tqdm import tqdm
-
-    # a bar only where it is worth watching (1,000 builds take about a second)
-    with cl.executor(builds, workers, scheduler) as ex, tqdm(
-            total=builds * len(designs), unit="build", desc="yield", leave=False,
-            disable=builds < cl.IN_PROCESS_BELOW) as bar:
-        for name, acts in designs.items():
-            b = cl.build(truth if truth is not None else chart, acts, g_kpa, ro, tol, draws)
-            results[name] = cl.yield_of(notes, acts, b, sol.s_max, sol.s_min, tol=tol,
-                                        gap_kpa=play_gap, high_kpa=supply, executor=ex,
-                                        progress=bar.update).as_dict()
-    doc = report["doc"]
-    doc["yield"] = {k: v["yield"] for k, v in results.items()}
-    doc["yield_detail"] = results
-    say(f"step 6/{STEPS} (yield, {builds} builds each, {time.monotonic() - t:.1f} s): "
-        + "; ".join(f"{k} {100 * v['yield'][0]:.1f} % [{100 * v['yield'][1]:.1f}, "
-                    f"{100 * v['yield'][2]:.1f}]" for k, v in results.items()))
-
-
-def _perform(report, notes, th, line, cfg, perf: Path, play_gap, step_s, say):
-    from ..design.performance import Refused
-    from ..protocols import registry
-    from ..protocols.engine import Answers
-    from ..protocols.runner import run_protocol
-    from .run_piano import _export_midi, piano_params, plan
-    from ..protocols.preparation import sim_setup
-
-    doc = report["doc"]
-    try:
-        sig, levels, s_max, s_min = plan(notes, th, play_gap, cfg.valve.max_kpa)
-    except Refused as e:
-        doc["stopped"] = {"step": 5, "what": "performance", "reason": f"refused: {e}"}
-        say(f"step 5/{STEPS} (performance): refused: {e}; the valve has not moved")
-        return None
-    params = piano_params(notes, th, sig, levels, s_max, s_min, step_s, play_gap)
-    options, simulated = sim_setup(cfg, None, ())
-    outcome = run_protocol(registry.get("piano"), perf, cfg, params,
-                           answers=Answers(yes=True), progress=False,
-                           sim_options={**options, "line_actuators": line},
-                           actuator_meta={"id": "demo piano", "notes": {
-                               a["name"]: a["record"] for a in report["doc"]["actuators"]}},
-                           simulated_meta={**simulated, "piano": {
-                               n: [r["p_max_kpa"], r["p_min_kpa"]] for n, r in th.items()}})
-    res = outcome.analysis
-    doc.update(correct=bool(res["correct"]), played=res["played"],
-               measured_s_max=list(s_max), measured_s_min=list(s_min), steps=res["steps"],
-               performance_run=str(perf))
-    midi = _export_midi(perf, echo=False)
-    doc["midi"] = str(midi)
-    say(f"step 5/{STEPS} (performance): {len(res['played'])} of {len(notes)} notes, "
-        + ("every note correct" if res["correct"] else
-           f"differs from note {(res['first_wrong_note'] or 0) + 1}"))
-    return outcome
 
 
 def _show(doc: dict) -> None:

@@ -241,8 +241,6 @@ def design_chart(out, quantities, g_text, calibration, material, study):
                f"({chart.provenance.get('model', '?')}, mesh {chart.provenance.get('mesh', '?')})")
 
 
-BUCKLE_WARN = 0.98  # below this share of p_max, invert warns that 3D p_max may be lower
-FOLD_WARN = 0.5  # from this (smoothed) share of folded p_min states, invert warns about p_min
 
 
 @design.command("invert", short_help="Geometries with target thresholds (S6.2, S6.3).")
@@ -271,7 +269,7 @@ def design_invert(pmax_text, pmin_text, g_text, ro_text, dvmax_text, dvmin_text,
     from dataclasses import asdict, replace
 
     from ..analysis.importers import VOLUME_UNITS
-    from ..design.chart import ChartError
+    from ..design.chart import BUCKLE_WARN, FOLD_WARN, ChartError
 
     pmax = pressure_kpa(pmax_text, "--pmax")
     pmin = pressure_kpa(pmin_text, "--pmin")

@@ -11,6 +11,8 @@ import click
 from ..errors import InputError, read_number
 from .common import (EXIT_NO_SOLUTION, SHOW, BadInput, midi_voice, read_melody, run, show_files,
                      shown_plainly)
+from ..protocols.preparation import (characterise_sim, export_midi, piano_params, plan,
+                                     threshold_row)
 from .running import execute, run_options
 
 # the simulated piano: thresholds (p_max, p_min, kPa) in the Table S5 orderings (s_max G4 A4 D4
@@ -80,7 +82,7 @@ def _thresholds_of_runs(items) -> tuple[dict, dict]:
         if not sep or not note or not path:
             raise BadInput(f"--pv {item!r}: expected NOTE=RUN.h5")
         res = analyze_run(path)
-        out[note] = _row(res, path)
+        out[note] = threshold_row(res, path)
         records[note] = _record_of(runfile.read(path))
     return out, records
 
@@ -115,79 +117,10 @@ def note_actuators(specs) -> dict:
     return out
 
 
-def _row(res: dict, source) -> dict:
-    return {"p_max_kpa": res["p_max_kpa"], "p_min_kpa": res["p_min_kpa"],
-            "p_max_std_kpa": res.get("p_max_std_kpa") or 0.0,
-            "p_min_std_kpa": res.get("p_min_std_kpa") or 0.0, "source": str(source)}
-
-
 def sim_models(piano: dict) -> dict:
     """The simulated piano's actuators: ``{note: (p_max, p_min)}`` (kPa) -> {note: (the
     simulated actuator's keys, PV run volume in µL)}."""
     return {n: ({"p_max": pmax, "p_min": pmin}, PV_VOLUME_UL) for n, (pmax, pmin) in piano.items()}
-
-
-def characterise_sim(cfg, models: dict, out: str, cycles: int, yes: bool, overwrite: bool,
-                     actuators: dict | None = None, simulated: dict | None = None):
-    """PV-characterise every simulated actuator, one run file each beside ``out``
-    (``OUT.NOTE.pv.h5``); (thresholds, the conditioned actuators for the line). ``models``:
-    {note: (keys, PV volume µL)}, the keys as :func:`..mocks.rig.actuator_from_keys` takes
-    them; the run file's ``simulated`` attribute records them, so that `run pv --resume`
-    continues a killed characterisation with the same actuator. ``actuators``: per note, the
-    run file's ``actuator`` record (what the bench knows; default unknown but for its id);
-    ``simulated``: per note, more for its ``simulated`` attribute."""
-    import os
-
-    from ..mocks.rig import actuator_from_keys
-    from ..protocols import registry
-    from ..protocols.engine import Answers
-    from ..protocols.pv import PVParams
-    from ..protocols.runner import run_protocol
-
-    stem = Path(out).with_suffix("")
-    paths = {n: Path(f"{stem}.{n}.pv.h5") for n in models}
-    for p in paths.values():
-        if p.exists() and not overwrite:
-            raise BadInput(f"{p} exists (an earlier characterisation): --overwrite replaces it")
-    th, line = {}, {}
-    for note, (keys, volume) in models.items():
-        act = actuator_from_keys(keys)
-        act.name = note
-        if os.path.exists(paths[note]):
-            os.unlink(paths[note])
-        click.echo(f"characterising {note} (PV, {cycles} cycles) -> {paths[note]}", err=True)
-        res = run_protocol(registry.get("pv"), paths[note], cfg,
-                           PVParams(volume_ul=volume, cycles=cycles),
-                           answers=Answers(yes=yes, ask=input),
-                           sim_options={"actuator": act},
-                           actuator_meta=(actuators or {}).get(note) or {
-                               "id": f"sim piano {note}"},
-                           simulated_meta={"curve": keys, **(simulated or {}).get(note, {})},
-                           progress=False).analysis
-        th[note] = _row(res, paths[note])
-        line[note] = act  # the same actuator, conditioned by its characterisation
-    return th, line
-
-
-def plan(notes, th: dict, gap_kpa: float, high_kpa: float):
-    """The performance of ``notes`` on the thresholds ``th`` (rows as :func:`_row` makes them):
-    (signal, levels kPa, s_max, s_min); raises :class:`..design.performance.Refused`."""
-    from ..design.performance import Measured, plan_performance
-
-    measured = {n: Measured(r["p_max_kpa"], r["p_min_kpa"], r["p_max_std_kpa"],
-                            r["p_min_std_kpa"]) for n, r in th.items()}
-    return plan_performance(notes, measured, gap_kpa=gap_kpa, high_kpa=high_kpa)
-
-
-def piano_params(notes, th: dict, sig, levels, s_max, s_min, step_s: float, gap_kpa: float):
-    """The piano protocol's parameters for a planned performance."""
-    from ..protocols.piano import PianoParams
-
-    steps = [list(x) for x in list(sig.preparation) + list(sig.performance)]
-    return PianoParams(notes=tuple(notes), thresholds=th, steps=tuple(steps),
-                       levels_kpa=tuple(levels), preparation_steps=len(sig.preparation),
-                       preparation_notes=tuple(sig.preparation_notes), s_max=tuple(s_max),
-                       s_min=tuple(s_min), step_s=step_s, gap_kpa=gap_kpa)
 
 
 def show_piano(res: dict | None, as_json: bool, path) -> None:
@@ -276,7 +209,8 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
 
         writable_file(out, "--out", (".h5", ".hdf5"))
         th, line = characterise_sim(cfg, sim_models(piano), out, pv_cycles, common["yes"],
-                                    common["overwrite"], actuators=records)
+                                    common["overwrite"], actuators=records,
+                                    say=lambda line: click.echo(line, err=True))
     else:
         raise BadInput("the actuators' thresholds are needed: --thresholds FILE.json or "
                        "--pv NOTE=RUN.h5 for each")
@@ -312,15 +246,9 @@ def run_piano_cmd(melody, notes_text, midi, track, channel, thresholds_file, pv_
         sys.exit(EXIT_NO_SOLUTION)
 
 
-def _export_midi(path, echo: bool = True) -> Path:
-    from ..design.sequence.melodies import write_performance
-    from ..records import runfile
-    from ..protocols.piano import key_events
-
-    mid = Path(path).with_suffix(".mid")
-    n = write_performance(mid, key_events(runfile.read(path)))
-    if echo:
-        click.echo(f"MIDI: {mid} ({n} notes)")
+def _export_midi(path) -> Path:
+    mid, n = export_midi(path)
+    click.echo(f"MIDI: {mid} ({n} notes)")
     return mid
 
 
