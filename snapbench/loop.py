@@ -91,12 +91,16 @@ def round_seed(seed: int, k: int) -> int:
 
 
 def _write(report: dict) -> None:
-    """The report's figures, from what the chain has done so far, and the page."""
+    """The report's figures, from what the chain has done so far, the page, and beside it
+    demo.json (the document `demo --json` prints)."""
+    import json
+
     from .report import draw_figures, write_report
 
     drawn = draw_figures(report["doc"], report["chart"], report["folder"])
     report["figures"] = {name: path for name, (path, _) in drawn.items()}
     write_report(report["doc"]["report"], report)
+    Path(report["doc"]["report"]).with_name("demo.json").write_text(json.dumps(report["doc"]))
 
 
 def _quiet(_: str) -> None:

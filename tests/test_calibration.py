@@ -8,11 +8,13 @@ import math
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
+from shared import DEMO, PAPER_LOOP, demo_of, shared_run
 from snapbench.design import closedloop as cl
 from snapbench.design.calibration import (MIN_SEPARATION, Calibration, CalibrationError,
                                           calibrate, loo_z, measurements, suggest)
@@ -111,18 +113,21 @@ def test_runs_without_what_the_calibration_needs_are_skipped_and_counted(chart):
 # --- the fit -----------------------------------------------------------------------------
 
 
-def test_calibrating_where_the_truth_is_the_chart_finds_no_discrepancy(tmp_path):
-    """The default demo (truth = the chart) measures its six castings; calibrated on them
-    (`runs index`, `design calibrate`), the chart's calibrated mean is within one of its own
-    standard deviations of the model's at every raster point of CAL.json, the chart alone
-    is consistent with the measurements (chi^2), and the discrepancy's fitted amplitude is
-    its floor (the least the bounds allow: no discrepancy is seen)."""
+def test_calibrating_where_the_truth_is_the_chart_finds_no_discrepancy(tmp_path,
+                                                                      tmp_path_factory):
+    """The default demo (truth = the chart; the README's `./dev demo`, shared with the
+    closed-loop tests) measures its six castings; calibrated on them (`runs index`, `design
+    calibrate`), the chart's calibrated mean is within one of its own standard deviations of
+    the model's at every raster point of CAL.json, the chart alone is consistent with the
+    measurements (chi^2), and the discrepancy's fitted amplitude is its floor (the least the
+    bounds allow: no discrepancy is seen)."""
     from snapbench.design.calibration import AMPLITUDE_BOUNDS
 
-    p = run("demo", "--out", tmp_path / "D", "--yield", 0, timeout=600)
+    p = shared_run(tmp_path_factory, DEMO)
     assert p.returncode == 0, p.stderr[-400:]
+    folder, _ = demo_of(p)
     cat, out = tmp_path / "c.sqlite", tmp_path / "cal.json"
-    assert run("runs", "index", tmp_path / "D", "--catalog", cat).returncode == 0
+    assert run("runs", "index", folder, "--catalog", cat).returncode == 0
     doc = json.loads(run("design", "calibrate", "--catalog", cat, "--out", out, "--json").stdout)
     assert doc["measurements"] == 6
     cal = json.loads(out.read_text())["materials"]["pdms"]
@@ -472,25 +477,28 @@ def test_the_design_tools_take_the_calibration(bench, tmp_path):
     assert len(s["design"]) == 6
 
 
-def test_demo_in_the_paper_world_calibrates_and_plays_in_its_second_round(tmp_path):
-    p = run("demo", "--world", "paper", "--out", tmp_path / "D", "--json", timeout=900)
-    doc = json.loads(p.stdout)
+def test_demo_in_the_paper_world_calibrates_and_plays_in_its_second_round(tmp_path,
+                                                                          tmp_path_factory):
+    """The README's calibration loop, `demo --world paper` (2 PV cycles an actuator), run once
+    for this test and the README's (tests/shared.py)."""
+    p = shared_run(tmp_path_factory, PAPER_LOOP)
+    D, doc = demo_of(p)
+    assert D == p.folder / "loop"
     assert [r["round"] for r in doc["rounds"]] == [1, 2]
     r1, r2 = doc["rounds"]
     assert r1["calibrated"] is False and r2["calibrated"] is True
-    assert r2["calibration"] == str(tmp_path / "D" / "calibration-1.json")
+    assert r2["calibration"] == str(Path("loop") / "calibration-1.json")
     assert r2["correct"] and doc["correct"] and p.returncode == 0
     assert doc["yield"]["robust"] == r2["yield"] and r2["yield"][0] >= 0.95
-    assert set(json.loads((tmp_path / "D" / "calibration-1.json").read_text())["materials"]) \
-        == {"pdms"}
-    assert (tmp_path / "D" / "round-1" / "report.html").exists()
-    page = (tmp_path / "D" / "report.html").read_text()
+    assert set(json.loads((D / "calibration-1.json").read_text())["materials"]) == {"pdms"}
+    assert (D / "round-1" / "report.html").exists()
+    page = (D / "report.html").read_text()
     assert "Rounds: design, build, measure, calibrate" in page and "round-1/report.html" in page
     # the second round's castings are measured by the bench's metadata, a batch of their own
     assert {a["record"]["batch"] for a in doc["actuators"]} == {"demo-0-r2"}
     # that calibration given to a one-round demo: designed on it from the start, it plays
     p = run("demo", "--world", "paper", "--rounds", 1, "--calibration",
-            tmp_path / "D" / "calibration-1.json", "--yield", 0, "--out", tmp_path / "E",
+            D / "calibration-1.json", "--yield", 0, "--out", tmp_path / "E",
             "--json", timeout=900)
     one = json.loads(p.stdout)
     assert p.returncode == 0 and one["correct"] and one["rounds"][0]["calibrated"]

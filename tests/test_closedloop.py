@@ -10,10 +10,12 @@ import re
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from shared import DEMO, demo_of, shared_run
 from snapbench.design import closedloop as cl
 from snapbench.design.chart import Chart
 from snapbench.design.sequence import solver
@@ -49,12 +51,14 @@ def placements(chart, ode):
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     """`snapbench demo` with the defaults (Ode to Joy, robust placement, a build with the
-    default scatter, seed 0, 1000 builds of yield)."""
-    d = tmp_path_factory.mktemp("demo")
-    p = run("demo", "--out", "DEMO", "--json", cwd=d)
-    assert p.returncode == 0, p.stderr
-    assert "Traceback" not in p.stderr
-    return d, json.loads(p.stdout), p.stderr
+    default scatter, seed 0, 1000 builds of yield): the README's `./dev demo`, run once for
+    both (tests/shared.py). (the demo's working directory, its document, its stderr)."""
+    r = shared_run(tmp_path_factory, DEMO)
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    folder, doc = demo_of(r)
+    assert (r.folder / doc["report"]).parent == folder
+    return r.folder, doc, r.stderr
 
 
 def test_ode_to_joy_plays_all_62_notes_with_the_defaults(demo):
@@ -80,7 +84,7 @@ def test_the_report_shows_each_step_and_carries_its_figures_and_midi(demo):
     import mido
 
     d, doc, _ = demo
-    page = (d / "DEMO" / "report.html").read_text()
+    page = (d / doc["report"]).read_text()
     assert doc["report"].endswith("report.html")
     for heading in ("1. Threshold orderings", "2. Placement and geometry", "3–4. Manufactured",
                     "5. Performance", "6. Yield"):
@@ -96,7 +100,7 @@ def test_the_report_shows_each_step_and_carries_its_figures_and_midi(demo):
     played = ons[-62:]
     names = {67: "G4", 69: "A4", 71: "B4", 72: "C5", 74: "D5", 62: "D4"}
     assert [names[n] for n in played] == ODE
-    assert (d / "DEMO" / "piano.mid").read_bytes() == base64.b64decode(midi)
+    assert (d / doc["midi"]).read_bytes() == base64.b64decode(midi)
 
 
 def test_the_reports_figures_read_at_the_pages_width(demo, monkeypatch, tmp_path):
@@ -113,7 +117,7 @@ def test_the_reports_figures_read_at_the_pages_width(demo, monkeypatch, tmp_path
     assert sorted(drawn) == ["chart", "piano", "preisach", "pv", "yield"]
     for name, (_, fig) in drawn.items():
         assert figcheck.problems(fig, page_px=PAGE_PX) == [], name
-    page = (d / "DEMO" / "report.html").read_text()
+    page = (d / doc["report"]).read_text()
     assert not re.search(r"(?<![\w&/])#\d+", page.split("<body>")[1].replace("&#", ""))
 
 
@@ -125,7 +129,7 @@ def test_the_report_opens_in_headless_chromium(demo):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         pytest.skip("headless Chromium: apt-get install chromium")
-    d, _, _ = demo
+    d, doc, _ = demo
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium, args=[
             "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -135,7 +139,7 @@ def test_the_report_opens_in_headless_chromium(demo):
             errors = []
             page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
             page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto((d / "DEMO" / "report.html").resolve().as_uri())
+            page.goto((d / doc["report"]).resolve().as_uri())
             images = page.evaluate("[...document.images].map(i => [i.alt, i.complete, "
                                    "i.naturalWidth, i.getBoundingClientRect().width])")
         finally:
@@ -183,12 +187,21 @@ def test_the_monte_carlos_verdict_is_the_rigs(tmp_path, chart, ode, placements, 
     """The yield's fast verdict (chart thresholds, measurement error, hysteron simulation)
     agrees with the whole chain on the simulated rig: a rules build it says plays, plays;
     one it says fails, stops before or in the performance."""
+    from snapbench.loop import ClosedLoop
+
     seed = _seed(chart, placements["rules"], ode, want_ok)
-    p = run("demo", "--placement", "rules", "--seed", str(seed), "--yield", "0", "--pv-cycles",
-            "2", "--out", "D", "--json", cwd=tmp_path)
-    doc = json.loads(p.stdout)
-    assert doc["correct"] is want_ok, (seed, p.stderr[-800:])
-    assert p.returncode == (0 if want_ok else 1)
+    said = []
+    # the demo's steps 1-5 (`demo --placement rules --seed S --yield 0 --pv-cycles 2`) in
+    # this process, without the report nobody reads here
+    loop = ClosedLoop(ODE, tmp_path / "D", placement="rules", seed=seed, builds=0,
+                      pv_cycles=2, say=said.append)
+    r = loop.new_round()
+    assert [a.__dict__ for a in r.place()] == [a.__dict__ for a in placements["rules"]]
+    r.manufacture()
+    r.characterise()
+    r.perform()
+    doc = loop.doc
+    assert doc["correct"] is want_ok, (seed, said)
     if not want_ok:
         assert doc.get("stopped", {}).get("step") == 5 or doc["played"] != ODE
 
@@ -354,8 +367,11 @@ def test_midi_melodies(tmp_path):
     doc = json.loads(p.stdout)
     assert p.returncode == 1 and doc["stopped"]["step"] == 2, p.stderr
     assert "nothing was built and nothing moved" in p.stderr
-    for folder in ("BAD", "WIDE"):
-        assert sorted(x.name for x in (tmp_path / folder).iterdir()) == ["report.html"]
+    for folder in ("BAD", "WIDE"):  # the page and its document, no run
+        assert sorted(x.name for x in (tmp_path / folder).iterdir()) == ["demo.json",
+                                                                         "report.html"]
+        assert json.loads((tmp_path / folder / "demo.json").read_text())["stopped"]["step"] \
+            == (1 if folder == "BAD" else 2)
     # the report of the unplayable melody shows the witness in full, and no step it never
     # reached
     page = (tmp_path / "BAD" / "report.html").read_text()
@@ -468,7 +484,8 @@ def test_a_killed_characterisation_resumes_with_the_built_actuator(tmp_path, dem
         sigma = r.analysis[f"{k}_std_kpa"]
         assert abs(got - ref[f"{k}_kpa_measured"]) <= max(3 * sigma, 0.01), (seed, k, got, ref)
     # the whole curve, not only its thresholds: the same actuator, not one of its p_max and p_min
-    whole = runfile.read(demo[0] / "DEMO" / "piano.G4.pv.h5").analysis["curve"]
+    g4 = next(a["pv_run"] for a in demo[1]["actuators"] if a["name"] == "G4")
+    whole = runfile.read(demo[0] / g4).analysis["curve"]
     for name, cur in r.analysis["curve"].items():
         assert np.array_equal(cur["volume_ul"], whole[name]["volume_ul"]), (seed, name)
         dp = np.nanmax(np.abs(np.subtract(cur["p_kpa"], whole[name]["p_kpa"])))

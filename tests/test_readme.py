@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from shared import DEMO, PAPER_LOOP, shared_run
+
 ROOT = Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
 
@@ -27,6 +29,7 @@ SMALL = {
     "demo --nominal": ["--pv-cycles", "1"],
     "demo --notes": ["--pv-cycles", "1"],
     "demo --world": ["--pv-cycles", "2"],
+    "demo --midi": ["--pv-cycles", "1"],
     "run fatigue --rig": ["--cycles", "200", "--schedule", "100", "--recovery", "10min",
                           "--pv-cycles", "1", "--volume", "600"],
 }
@@ -125,7 +128,7 @@ def _argv(cmd: str, d: Path, seen: dict) -> list[str]:
     return args
 
 
-def test_every_readme_command_runs_and_shows_what_the_readme_shows(bench):
+def test_every_readme_command_runs_and_shows_what_the_readme_shows(bench, tmp_path_factory):
     seen: dict = {}
     report = []
     for cmd, shown in blocks():
@@ -133,6 +136,17 @@ def test_every_readme_command_runs_and_shows_what_the_readme_shows(bench):
             continue  # the suite this test is part of
         env = {**os.environ, "SNAPBENCH_RUNS": str(bench / "runs")}
         argv = _argv(cmd, bench, seen)
+        if argv in (DEMO, PAPER_LOOP):
+            # the same run the closed-loop and calibration tests read: made once
+            t0 = time.monotonic()
+            p = shared_run(tmp_path_factory, argv)
+            report.append(f"{time.monotonic() - t0:6.1f} s  {cmd} (shared)")
+            shutil.copytree(p.folder, bench, dirs_exist_ok=True)
+            assert p.returncode == 0, f"{cmd}: exit {p.returncode}\n{p.stderr[-2000:]}"
+            assert "Traceback" not in p.stderr, cmd
+            if shown is not None:
+                assert matches(shown, normalise(p.stdout)), f"{cmd}:\n{p.stdout}"
+            continue
         if "sim serve" in cmd:  # serves until stopped: its first two lines are its answer
             proc = subprocess.Popen(argv, cwd=bench, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
