@@ -135,6 +135,10 @@ class ClosedLoop:
             raise InputError(f"material {material!r}: one of {', '.join(MATERIALS)}")
         if placement not in ("robust", "rules"):
             raise InputError(f"placement {placement!r}: robust or rules")
+        from .mocks.worlds import WORLDS
+
+        if world != "chart" and world not in WORLDS:
+            raise InputError(f"world {world!r}: one of {', '.join(WORLDS)}")
         from .design.sequence.melodies import BUILTIN, parse_notes
 
         if isinstance(notes, str):
