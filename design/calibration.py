@@ -525,6 +525,11 @@ NEIGHBOURHOOD = (5.0, 0.02)
 MIN_SEPARATION = 0.02  # normalised: a suggestion stays this far from any measured geometry
 
 
+# a gain in the design's expected yield (log) below this is one a 1,000-build Monte Carlo
+# cannot resolve: about the half-width of its 95 % interval near 97 %
+YIELD_RESOLUTION = 0.01
+
+
 def _posterior_cov(gp, A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """The posterior covariance between normalised points A and B of a fitted GP."""
     from scipy.linalg import solve_triangular
@@ -560,21 +565,21 @@ def neighbourhood(acts, theta_deg, ts_over_ro) -> np.ndarray:
 def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_RASTER,
             ro_mm: float = 10.0, max_p_max_over_g: float | None = None,
             max_dv_over_ro3: float | None = None) -> list[Suggestion]:
-    """``k`` geometries whose measurement would most reduce the chart's uncertainty where it
-    matters, greedily, each with its expected gain given the ones before it (a GP's variance
-    does not depend on the values to be measured, so the gains are known before anything is
-    moulded).
+    """``k`` geometries, greedily, each with its expected gain given the ones before it (a
+    GP's variance does not depend on the values to be measured, so the gains are known
+    before anything is moulded).
 
-    Where it matters: without ``design``, the whole region; with one (a dict ``{"acts",
-    "s_max", "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}``, a placement on this chart,
-    and optionally ``"near"``, the same melody's placement on the model's chart), the
-    :func:`neighbourhood` of both: the truth lies between the model and the calibration,
-    and the redesign on the new calibration moves between them, so making the chart sure
-    there is what makes it play (the design's own geometries alone would leave the chart
-    unsure where the redesign moves them). The
-    objective is the mean posterior standard deviation of p_max/G and p_min/G over that part
-    of the raster (with a design, each of the two neighbourhoods weighing half); with a design each suggestion also carries the design's expected yield
-    before and after (:class:`.closedloop.YieldEstimate`, whose scatter includes the chart's).
+    Without ``design``: those that most reduce the mean posterior standard deviation of
+    p_max/G and p_min/G over the whole region. With one (a dict ``{"acts", "s_max",
+    "s_min", "g_kpa", "tol", "gap_kpa", "supply_kpa"}``, a placement on this chart, and
+    optionally ``"near"``, the same melody's placement on the model's chart): those that
+    most raise the design's expected yield (:class:`.closedloop.YieldEstimate`, whose
+    scatter includes the chart's sd at the design's actuators), while the best raises it by
+    at least :data:`YIELD_RESOLUTION`; after that, those that most reduce the mean sd over
+    the :func:`neighbourhood` of both placements (each weighing half: the truth lies
+    between the model and the calibration, and the redesign on the new calibration moves
+    between them). Either way only within those neighbourhoods. Each suggestion carries the
+    mean sd and, with a design, the expected yield before and after.
 
     No suggestion lies within :data:`MIN_SEPARATION` of a measured geometry or of another
     suggestion, and each can be measured: its calibrated p_max/G at most
@@ -652,12 +657,23 @@ def suggest(chart: "CalibratedChart", k: int, *, design=None, n: int = SUGGEST_R
             break
         # the mean sd each candidate would leave: its variance reduction at every target is
         # cov^2 / (var + noise)
-        left = []
+        left, at = [], {}
         for q in THRESHOLDS:
-            red = cov_tc[q][:nw] ** 2 / (np.maximum(np.diag(cov_cc[q]), 0.0) + noise[q])
-            left.append(weight @ np.sqrt(np.maximum(var_t[q][:nw, None] - red, 0.0)))
-        score = np.where(free, -np.mean(left, axis=0), -np.inf)
-        j = int(np.argmax(score))
+            s_all = np.maximum(np.diag(cov_cc[q]), 0.0) + noise[q]
+            red = cov_tc[q] ** 2 / s_all
+            left.append(weight @ np.sqrt(np.maximum(var_t[q][:nw, None] - red[:nw], 0.0)))
+            at[q] = np.sqrt(np.maximum(var_t[q][nw:, None] - red[nw:], 0.0))
+        left = np.mean(left, axis=0)
+        j = int(np.argmax(np.where(free, -left, -np.inf)))
+        if est is not None:
+            # the design's expected yield once the candidate is measured (the sd it leaves
+            # at the design's actuators): the one that raises it most, while that gain is
+            # one the yield can resolve
+            idx = np.flatnonzero(free)
+            logy = np.array([est({q: at[q][:, i] for q in THRESHOLDS}) for i in idx])
+            if logy.max() - est({q: np.sqrt(var_t[q][nw:]) for q in THRESHOLDS}) \
+                    >= YIELD_RESOLUTION:
+                j = int(idx[np.argmax(logy)])
         before, y0 = mean_sd(var_t), yield_now(var_t)
         for q in THRESHOLDS:
             s = max(float(cov_cc[q][j, j]), 0.0) + float(noise[q][j])

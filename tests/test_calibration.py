@@ -382,6 +382,25 @@ def test_suggestions_with_a_melody_lie_where_its_redesign_will(chart, placed):
     assert s[0].yield_before <= s[0].yield_after <= s[-1].yield_after <= 1
 
 
+def test_a_melodys_first_suggestion_is_the_one_that_most_raises_its_yield(chart, placed,
+                                                                          monkeypatch):
+    """With a design, the first suggestion is the measurement that raises the design's
+    expected yield most (the issue's "most raise the design's expected yield"): more than
+    the one that would most lower the chart's mean sd there, which is what is left when the
+    yield's criterion is switched off."""
+    from snapbench.design import calibration as C
+
+    cc = calibrate(placed, chart).chart(chart)
+    dsg = {"acts": cl.robust_placement(cc, ODE_SMAX, ODE_SMIN, 701.0, 10.0, cl.Tolerances()),
+           "s_max": ODE_SMAX, "s_min": ODE_SMIN, "g_kpa": 701.0, "tol": cl.Tolerances(),
+           "gap_kpa": cl.PLAY_GAP_KPA, "supply_kpa": 60.0}
+    first = suggest(cc, 1, design=dsg)[0]
+    monkeypatch.setattr(C, "YIELD_RESOLUTION", math.inf)
+    by_sd = suggest(cc, 1, design=dsg)[0]
+    assert first.yield_after - first.yield_before > by_sd.yield_after - by_sd.yield_before
+    assert by_sd.after <= first.after  # and the sd criterion, alone, is what it says
+
+
 def test_suggestions_without_a_melody_reduce_the_largest_uncertainty_first(chart, placed):
     cc = calibrate(placed, chart).chart(chart)
     s = suggest(cc, 4)
