@@ -9,7 +9,6 @@ simavr or the ConfigurableFirmata sources are missing.
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
