@@ -20,13 +20,13 @@ Every measurement is a simulated PV run (3 cycles) through the CLI, as a bench w
 the calibration reads only the catalog (never the `simulated` attribute).
 
     ./dev bench bench_calibration [--seeds 10] [--workers 2]
+    ./dev bench bench_calibration --report     # the tables again, from the saved results
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -190,33 +190,8 @@ def _cell(e: dict) -> str:
     return f"{e['within']:2d}/{e['n']} in, {e['covered']:2d} cov, max {e['max']:.4f}"
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--workers", type=int, default=2)
-    args = ap.parse_args()
-    from snapbench.design.chart import Chart
-
-    chart = Chart.load()
-    t0 = time.perf_counter()
-    # where Ode to Joy's designs lie: the placements of both rounds of `demo --world W`
-    # (seed 0; the first round's is the model chart's, the same for every seed)
-    sets, first = {}, {}
-    for w in ("paper", "paper-sharp"):
-        with tempfile.TemporaryDirectory() as tmp:
-            d = cli("demo", "--yield", 0, "--out", Path(tmp) / "d", "--json", "--world", w)
-        placements = [a for r in d["rounds"] for a in r["design"]]
-        first[w] = d["rounds"][0]["correct"]
-        sets[w] = {"region": design_region(chart, placements, 20, 0),
-                   "whole": whole_chart(chart, 20, 0)}
-    rng = np.random.default_rng(12345)
-    rand = [whole_chart(chart, K, int(rng.integers(2**31)), measurable=True)
-            for _ in range(args.seeds)]
-    jobs = [(w, 0, rand[0], sets[w]) for w in ("paper", "paper-sharp")]
-    jobs += [("paper", s, rand[s], sets["paper"]) for s in range(1, args.seeds)]
-    with ProcessPoolExecutor(args.workers) as pool:
-        results = list(pool.map(one_seed, jobs))
-
+def report(results: list) -> None:
+    """The benchmark's tables, from its results (one per world and seed)."""
     print("1. held-out p_min/G (20 geometries each set; 'in': within 0.003 G, 'cov': inside "
           "the 90 % interval; the model's chart has no interval)")
     cols = ("model", "after_demo", "melody", "sd", "random")
@@ -248,7 +223,47 @@ def main() -> None:
     print(f"suggestions without a melody beat random on the held-out RMS in "
           f"{sum(a < b for a, b in zip(es, er))} of {len(paper)}; mean {np.mean(es):.4f} "
           f"against {np.mean(er):.4f}")
+    reg = {arm: [r[arm]["held_out"]["region"]["within"] for r in paper]
+           for arm in ("melody", "random")}
+    for arm, v in reg.items():
+        print(f"design region within 0.003 G over the {len(v)} seeds, {arm}: "
+              f"{', '.join(map(str, v))} (at least 18 in {sum(x >= 18 for x in v)})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--report", action="store_true",
+                    help="print the tables again from benchmarks/output/bench_calibration.json")
+    args = ap.parse_args()
     out = Path(__file__).parent / "output"
+    if args.report:
+        report(json.loads((out / "bench_calibration.json").read_text()))
+        return
+    from snapbench.design.chart import Chart
+
+    chart = Chart.load()
+    t0 = time.perf_counter()
+    # where Ode to Joy's designs lie: the placements of both rounds of `demo --world W`
+    # (seed 0; the first round's is the model chart's, the same for every seed)
+    sets, first = {}, {}
+    for w in ("paper", "paper-sharp"):
+        with tempfile.TemporaryDirectory() as tmp:
+            d = cli("demo", "--yield", 0, "--out", Path(tmp) / "d", "--json", "--world", w)
+        placements = [a for r in d["rounds"] for a in r["design"]]
+        first[w] = d["rounds"][0]["correct"]
+        sets[w] = {"region": design_region(chart, placements, 20, 0),
+                   "whole": whole_chart(chart, 20, 0)}
+    rng = np.random.default_rng(12345)
+    rand = [whole_chart(chart, K, int(rng.integers(2**31)), measurable=True)
+            for _ in range(args.seeds)]
+    jobs = [(w, 0, rand[0], sets[w]) for w in ("paper", "paper-sharp")]
+    jobs += [("paper", s, rand[s], sets["paper"]) for s in range(1, args.seeds)]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(one_seed, jobs))
+
+    report(results)
     out.mkdir(exist_ok=True)
     (out / "bench_calibration.json").write_text(json.dumps(results, indent=1, default=float))
     print(f"total {time.perf_counter() - t0:.0f} s (results: benchmarks/output/"
